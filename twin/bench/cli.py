@@ -1,0 +1,27 @@
+"""`twin bench ...`: one sub-command per stage of the loop; each lives in its own module."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(no_args_is_help=True)
+JsonFlag = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
+
+
+def _run(module: str, as_json: bool) -> None:
+    importlib.import_module(f"twin.bench.{module}").run(as_json)
+
+
+@app.command()
+def model(as_json: JsonFlag = False) -> None:
+    """µs per physics step and real-time factor of every generated model."""
+    _run("model", as_json)
+
+
+@app.command()
+def field(as_json: JsonFlag = False) -> None:
+    """Fitted field model vs Biot-Savart truth: one point, 1e5 points, one inverse."""
+    _run("field", as_json)

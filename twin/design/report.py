@@ -1,0 +1,74 @@
+"""The design report: numbers for `twin design`, in the units people read (mm, deg, MPa, g)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from twin.design.mechanics import FOS_WARNING, mechanics
+from twin.design.tube import Design
+
+NOT_COMPUTED = "not computed: the paper takes it from earlier work [21] without a formula"
+
+
+def design_report(d: Design) -> dict[str, Any]:
+    m = mechanics(d)
+    warnings = []
+    if m.factor_of_safety < FOS_WARNING:
+        warnings.append(
+            f"factor of safety {m.factor_of_safety:.2f} is below {FOS_WARNING}: the flexures "
+            "may yield at their motion limit — widen the flexure length or narrow the cut"
+        )
+    return {
+        "design": d.name,
+        "length_mm": d.L * 1e3,
+        "segments": d.N,
+        "stiffness_Nm_per_rad": {
+            "primary": m.K_primary,
+            "auxiliary": m.K_auxiliary,
+            "torsion": m.K_torsion,
+        },
+        "second_moment_m4": {"primary": m.I_primary, "auxiliary": m.I_auxiliary},
+        "theta_i_max_deg": math.degrees(m.theta_i_max),
+        "theta_max_one_series_deg": math.degrees(m.theta_max_series),
+        "max_deflection_deg": math.degrees(m.max_deflection),
+        "M_i_max_Nm": m.M_i_max,
+        "sigma_max_MPa": m.sigma_max * 1e-6,
+        "factor_of_safety": m.factor_of_safety,
+        "buckling_load_N": m.buckling_load,
+        "mass_g": (m.tube_mass + m.magnets_mass) * 1e3,
+        "tube_mass_g": m.tube_mass * 1e3,
+        "magnets_mass_g": m.magnets_mass * 1e3,
+        "load_capacity_bending_N": NOT_COMPUTED,
+        "load_capacity_extension_N": NOT_COMPUTED,
+        "assumptions": [
+            "θ_i^max: rotation about the flexure centre on the tube axis; the outer wall at the "
+            "cut edge (|OA| = sqrt(R² + (l/2)²)) closes the cut width w_c (Fig. 1d)",
+            "max deflection: both series bend together, √2·N·θ_i^max",
+            "P_cr (Eq. 5) counts both plates of a flexure pair (2I), as Table I does",
+            "mass: each cut removes a w_c-wide slot of the wall except the two flexure plates",
+        ],
+        "warnings": warnings,
+    }
+
+
+def format_report(report: dict[str, Any]) -> str:
+    k = report["stiffness_Nm_per_rad"]
+    lines = [
+        f"design {report['design']}: L = {report['length_mm']:g} mm, N = {report['segments']}",
+        f"  stiffness (Eq. 6)      primary {k['primary']:.4g}  auxiliary {k['auxiliary']:.4g}"
+        f"  torsion {k['torsion']:.4g} N·m/rad",
+        f"  θ_i^max (Fig. 1d)      {report['theta_i_max_deg']:.4f}°",
+        f"  θ^max one series (1)   {report['theta_max_one_series_deg']:.2f}°",
+        f"  max deflection         {report['max_deflection_deg']:.2f}°",
+        f"  M_i^max (Eq. 2)        {report['M_i_max_Nm']:.4g} N·m",
+        f"  σ_max (Eq. 3)          {report['sigma_max_MPa']:.2f} MPa",
+        f"  factor of safety (4)   {report['factor_of_safety']:.2f}",
+        f"  buckling load (Eq. 5)  {report['buckling_load_N']:.2f} N",
+        f"  mass                   {report['mass_g']:.3f} g (tube {report['tube_mass_g']:.3f} g)",
+        f"  F_bend, F_ext          {NOT_COMPUTED}",
+        "  assumptions:",
+        *(f"    - {a}" for a in report["assumptions"]),
+    ]
+    lines += [f"  WARNING: {w}" for w in report["warnings"]]
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""The PaCMag coil system: field model, its inverse, and the wrench on the tip magnets."""
