@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -33,17 +32,6 @@ def design(
     typer.echo(json.dumps(report, indent=2) if as_json else format_report(report))
     for warning in report["warnings"]:
         typer.echo(f"warning: {warning}", err=True)
-
-
-@app.command()
-def generate(
-    out: Annotated[Path, typer.Option(help="Folder for the MJCF files.")] = Path("assets/mjcf"),
-) -> None:
-    """Regenerate the committed MJCF models of every shipped design and fidelity."""
-    from twin.model.assets import write_assets
-
-    for path in write_assets(out):
-        typer.echo(f"wrote {path}")
 
 
 def main() -> None:

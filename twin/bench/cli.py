@@ -25,3 +25,9 @@ def model(as_json: JsonFlag = False) -> None:
 def field(as_json: JsonFlag = False) -> None:
     """Fitted field model vs Biot-Savart truth: one point, 1e5 points, one inverse."""
     _run("field", as_json)
+
+
+@app.command()
+def quasistatic(as_json: JsonFlag = False) -> None:
+    """Warm and cold equilibrium solves (126 DoF) against scipy fsolve with an FD Jacobian."""
+    _run("quasistatic", as_json)

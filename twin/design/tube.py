@@ -206,8 +206,8 @@ def check_buildable(d: Design, source: str | Path) -> None:
             "fibre.core_radius_um must be smaller than the tube's inner radius",
         ),
         (
-            any(s >= d.L for s in d.fibre_stations) or list(d.fibre_stations)
-            != sorted(d.fibre_stations),
+            any(s >= d.L for s in d.fibre_stations)
+            or list(d.fibre_stations) != sorted(d.fibre_stations),
             "fibre.station_arc_mm must be increasing and inside the tube length",
         ),
     ]

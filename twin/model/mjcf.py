@@ -1,0 +1,196 @@
+"""The MuJoCo model of the tube, built with MjSpec from the shared `Chain`.
+
+Each flexure pair is three hinges at one point (β about y, γ about z, α about x, in the order
+of Eq. 15), each with its own Eq. 6 stiffness: a MuJoCo ball joint has one scalar stiffness and
+a cone-shaped limit, while the flexure needs three stiffnesses and a box limit on its primary
+angle only. The `planar` fidelity keeps the primary hinge alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from twin.model.chain import Chain, Fidelity, Flexure, first_bending_frequency
+
+Configuration = Literal["vertical", "horizontal", "horizontal45"]
+CONFIGURATIONS: tuple[Configuration, ...] = ("vertical", "horizontal", "horizontal45")
+
+# Physics settings, measured by `twin bench model` and held by tests/test_model_*.py.
+# The `discrete` integrator is implicit in joint stiffness, so the stiff auxiliary and torsion
+# hinges (0.68 and 0.25 N·m/rad on ~1e-10 kg·m² links) do not bound the timestep. Soft limit
+# rows sag by about (1 - d)·a0/k, with a0 the unconstrained acceleration, which is huge on
+# these tiny inertias: armature raises the joint inertia (statics unchanged) and a near-rigid
+# limit row (refsafe off, timeconst 1e-4 s, impedance 0.9999) holds the stops to ~0.2 %.
+TIMESTEP = 5e-3
+# Stiffness-proportional damping D = αK with α = 2ζ/ω1 gives the first bending mode the
+# damping ratio ζ and every faster mode the same relaxation time, so the tube settles to its
+# quasi-static shape in a few 1/ω1 whatever the design.
+DAMPING_RATIO = 1.0
+ARMATURE = 1e-7
+LIMIT_SOLREF = (1e-4, 1.0)
+LIMIT_SOLIMP = (0.99, 0.9999, 1e-4, 0.5, 2.0)
+
+TUBE_RGBA = (0.75, 0.77, 0.80, 1.0)
+MAGNET_RGBA = (0.75, 0.1, 0.1, 1.0)
+# Tube geoms collide with the environment (phantoms) but never with each other.
+TUBE_CONTYPE, TUBE_CONAFFINITY = 1, 2
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    fidelity: Fidelity = "spherical"
+    configuration: Configuration = "vertical"
+    stage: bool = False  # a linear insertion stage along the tube axis at the base
+    timestep: float = TIMESTEP
+
+
+def mount_quat(configuration: Configuration) -> np.ndarray:
+    """Orientation of the tube base in the PaCMag (world) frame; gravity is -z.
+
+    vertical: the tube hangs down (tube x -> world -z); horizontal: the tube lies along world
+    x with the y-primary flexures bending in the vertical plane; horizontal45: rotated 45°
+    about the tube axis so both flexure series meet gravity equally (paper V).
+    """
+    quat = np.zeros(4)
+    if configuration == "vertical":
+        mujoco.mju_axisAngle2Quat(quat, np.array([0.0, 1.0, 0.0]), math.pi / 2)
+    elif configuration == "horizontal":
+        quat[0] = 1.0
+    else:
+        mujoco.mju_axisAngle2Quat(quat, np.array([1.0, 0.0, 0.0]), math.pi / 4)
+    return quat
+
+
+def mount_position(chain: Chain, configuration: Configuration) -> np.ndarray:
+    """The base sits so that the straight tube's tip is at the workspace centre."""
+    axis = np.zeros(3)
+    mujoco.mju_rotVecQuat(axis, np.array([1.0, 0.0, 0.0]), mount_quat(configuration))
+    return -chain.length * axis
+
+
+def build_spec(chain: Chain, name: str, options: ModelOptions = ModelOptions()) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec()
+    spec.modelname = f"{name}_{options.fidelity}"
+    spec.compiler.degree = False
+    spec.compiler.autolimits = True
+    spec.option.timestep = options.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
+    spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
+
+    mount = spec.worldbody.add_body(
+        name="mount",
+        pos=mount_position(chain, options.configuration),
+        quat=mount_quat(options.configuration),
+    )
+    mount.add_geom(
+        name="holder",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[2e-3, 4e-3, 4e-3],
+        pos=[-2e-3, 0, 0],
+        rgba=[0.3, 0.3, 0.35, 1],
+        contype=0,
+        conaffinity=0,
+    )
+    parent = mount
+    if options.stage:
+        parent = mount.add_body(name="stage")
+        _add_inertial(parent, 5e-3, 0.0, (1e-7, 1e-7, 1e-7))
+        parent.add_joint(
+            name="stage",
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=[1, 0, 0],
+            range=[-0.05, 0.05],
+            damping=5.0,
+        )
+        spec.add_actuator(
+            name="stage",
+            target="stage",
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gainprm=[200.0] + [0.0] * 9,
+            biasprm=[0.0, -200.0, -5.0] + [0.0] * 7,
+            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+            ctrlrange=[-0.05, 0.05],
+        )
+
+    alpha = 2 * DAMPING_RATIO / first_bending_frequency(chain, ARMATURE)
+    starts = chain.link_starts
+    for j, link in enumerate(chain.links):
+        body = parent.add_body(
+            name=f"link{j:02d}", pos=[starts[j] - starts[j - 1], 0, 0] if j else [0, 0, 0]
+        )
+        _add_inertial(body, link.mass, link.com, link.inertia)
+        length = 2 * link.com
+        body.add_geom(
+            name=f"link{j:02d}",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[chain.radius, length / 2, 0],
+            pos=[length / 2, 0, 0],
+            quat=[math.sqrt(0.5), 0, math.sqrt(0.5), 0],
+            rgba=TUBE_RGBA,
+            contype=TUBE_CONTYPE,
+            conaffinity=TUBE_CONAFFINITY,
+            group=1,
+        )
+        if j:
+            _add_flexure_joints(body, chain.flexures[j - 1], j - 1, options.fidelity, alpha)
+        parent = body
+
+    tip = parent
+    tip.add_site(name="tip", pos=[chain.length - starts[-1], 0, 0], size=[2e-4, 0, 0])
+    for k, centre in enumerate(chain.magnet_centres()):
+        magnet = tip.add_body(name=f"magnet{k}", pos=[centre - starts[-1], 0, 0])
+        _add_inertial(magnet, chain.magnet.mass, 0.0, chain.magnet.inertia)
+        magnet.add_site(name=f"magnet{k}", size=[2e-4, 0, 0])
+        magnet.add_geom(
+            name=f"magnet{k}",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[2e-3, chain.magnet_thickness / 2 * 0.98, 0],
+            quat=[math.sqrt(0.5), 0, math.sqrt(0.5), 0],
+            rgba=MAGNET_RGBA,
+            contype=TUBE_CONTYPE,
+            conaffinity=TUBE_CONAFFINITY,
+            group=1,
+        )
+    end = chain.magnet_centres()[-1] + chain.magnet_thickness / 2 - starts[-1]
+    # MuJoCo cameras look along their -z with +y up: x_cam = -y, y_cam = z gives -z_cam = +x.
+    tip.add_camera(name="tip_camera", pos=[end, 0, 0], xyaxes=[0, -1, 0, 0, 0, 1])
+    return spec
+
+
+def _add_inertial(body: mujoco.MjsBody, mass: float, com: float, inertia) -> None:
+    body.explicitinertial = True
+    body.mass = mass
+    body.ipos = [com, 0, 0]
+    body.inertia = list(inertia)
+
+
+def _add_flexure_joints(
+    body: mujoco.MjsBody, flexure: Flexure, j: int, fidelity: Fidelity, alpha: float
+) -> None:
+    hinges = (
+        ("beta", (0, 1, 0), flexure.k_beta, "y"),
+        ("gamma", (0, 0, 1), flexure.k_gamma, "z"),
+        ("alpha", (1, 0, 0), flexure.k_alpha, "x"),
+    )
+    for name, axis, stiffness, axis_name in hinges:
+        primary = axis_name == flexure.primary
+        if fidelity == "planar" and not primary:
+            continue
+        joint = body.add_joint(
+            name=f"f{j:02d}_{name}",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=list(axis),
+            stiffness=[stiffness, 0, 0],  # MuJoCo 4: polynomial terms in the angle
+            damping=alpha * stiffness,
+            armature=ARMATURE,
+        )
+        if primary:
+            joint.range = [-flexure.limit, flexure.limit]
+            joint.solref_limit = list(LIMIT_SOLREF)
+            joint.solimp_limit = list(LIMIT_SOLIMP)
