@@ -18,11 +18,12 @@ def write_text(path: Path, text: str) -> None:
 
 def write_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
-    _check_writable(path.parent)
+    check_writable(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -34,8 +35,9 @@ def write_bytes(path: Path, data: bytes) -> None:
 def directory(path: Path) -> Iterator[Path]:
     """Yield a temporary sibling directory that replaces `path` only if the block succeeds."""
     path = Path(path)
-    _check_writable(path.parent)
+    check_writable(path.parent)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+    os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
         if path.exists():
@@ -46,7 +48,13 @@ def directory(path: Path) -> Iterator[Path]:
             shutil.rmtree(tmp)
 
 
-def _check_writable(folder: Path) -> None:
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_writable(folder: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:

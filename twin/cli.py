@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -32,6 +33,46 @@ def design(
     typer.echo(json.dumps(report, indent=2) if as_json else format_report(report))
     for warning in report["warnings"]:
         typer.echo(f"warning: {warning}", err=True)
+
+
+@app.command()
+def run(
+    scenarios: Annotated[list[Path] | None, typer.Argument(help="Scenario files.")] = None,
+    run_all: Annotated[bool, typer.Option("--all", help="Every scenario in scenarios/.")] = False,
+    out: Annotated[Path, typer.Option(help="Output folder, one sub-folder per scenario.")] = Path(
+        "out"
+    ),
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run scenarios headless; write metrics.json, timeseries.csv, plots and report.md."""
+    from twin import atomic
+    from twin.paths import SCENARIOS
+    from twin.scenario.run import prepare, run_prepared
+    from twin.scenario.table import table_two
+
+    paths = list(scenarios or [])
+    if run_all:
+        paths += sorted(SCENARIOS.glob("*.toml"))
+    if not paths:
+        raise TwinError("no scenario given — name scenario files or use --all")
+    prepared = [prepare(path) for path in paths]  # every input error before any output
+    atomic.check_writable(out)
+    results = []
+    for p in prepared:
+        result = run_prepared(p, out, progress)
+        results.append(result)
+        typer.echo(f"{result.scenario.name}: report {result.folder / 'report.md'}")
+        if not result.metrics["health"]["ok"]:
+            typer.echo(
+                f"warning: {result.scenario.name}: numerical trouble, see its health", err=True
+            )
+        for failure in result.failures:
+            typer.echo(f"FAILED {result.scenario.name}: {failure}", err=True)
+    if run_all:
+        atomic.write_text(out / "table2.md", table_two(results))
+        typer.echo(f"table: {out / 'table2.md'}")
+    if any(r.failures for r in results):
+        raise typer.Exit(1)
 
 
 def main() -> None:

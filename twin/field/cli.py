@@ -1,5 +1,129 @@
-"""`twin field ...` commands."""
+"""`twin field ...` commands: SI inside, mm and mT printed at this edge."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Annotated
 
 import typer
 
+from twin.errors import TwinError
+
 app = typer.Typer(no_args_is_help=True)
+
+CoilsOption = Annotated[
+    Path | None, typer.Option("--coils", help="Coil-system file (default: the shipped PaCMag).")
+]
+CalibrationOption = Annotated[
+    Path | None,
+    typer.Option("--calibration", help="Calibration file (default: the shipped one)."),
+]
+
+
+@app.command()
+def fit(
+    degree: Annotated[int, typer.Option(help="Degree of the potential's expansion.")] = 7,
+    points: Annotated[int, typer.Option(help="Probe positions in the workspace.")] = 600,
+    current_vectors: Annotated[int, typer.Option(help="Current vectors (>= 3).")] = 6,
+    probe_noise_mT: Annotated[
+        float, typer.Option("--probe-noise-mT", help="σ of each measured component.")
+    ] = 0.05,
+    position_error_mm: Annotated[
+        float, typer.Option("--position-error-mm", help="σ of the probe position per axis.")
+    ] = 0.1,
+    seed: Annotated[int, typer.Option(help="Seed of the synthetic measurements.")] = 1,
+    coils: CoilsOption = None,
+    out: Annotated[Path | None, typer.Option(help="Calibration file to write.")] = None,
+) -> None:
+    """(Re)build the calibration: synthetic probe measurements, then a least-squares fit."""
+    from twin.field.calibration import DEFAULT_FILE, CalibrationPlan, calibrate, save_calibration
+    from twin.field.coils import load_coils
+
+    if not (probe_noise_mT >= 0 and position_error_mm >= 0 and points >= 1):
+        raise TwinError("--points must be >= 1 and the noise options finite and >= 0")
+    plan = CalibrationPlan(
+        degree, points, current_vectors, probe_noise_mT * 1e-3, position_error_mm * 1e-3, seed
+    )
+    calibration = calibrate(load_coils(coils), plan)
+    path = out or DEFAULT_FILE
+    save_calibration(calibration, path)
+    typer.echo(
+        f"wrote {path}: degree {degree}, {points} points × {current_vectors} current vectors, "
+        f"RMS residual {1e3 * calibration.residual_rms:.4f} mT"
+    )
+
+
+@app.command()
+def validate(
+    as_json: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")] = False,
+    calibration: CalibrationOption = None,
+    coils: CoilsOption = None,
+    points: Annotated[int, typer.Option(help="Held-out points.")] = 4000,
+) -> None:
+    """The fitted model against Biot-Savart truth on held-out points, each pair at its limit."""
+    from twin.field.calibration import DEFAULT_FILE, check_current, read_calibration
+    from twin.field.coils import load_coils
+    from twin.field.validation import compare
+
+    if points < 2:
+        raise TwinError("--points must be at least 2")
+    system = load_coils(coils)
+    path = calibration or DEFAULT_FILE
+    fitted = read_calibration(path)
+    check_current(fitted, system, path)
+    report = {"degree": fitted.plan.degree, **compare(fitted.field, system, points)}
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+        return
+    centre = ", ".join(f"{b:.2f}" for b in report["centre_field_mT_per_pair"])
+    truth = ", ".join(f"{b:.2f}" for b in report["centre_field_truth_mT_per_pair"])
+    typer.echo(
+        f"fitted field (degree {report['degree']}) vs Biot-Savart on {points} held-out points, "
+        "each pair at its current limit\n"
+        f"  |B| error    RMS {report['rms_error_percent']:.3f} %   "
+        f"max {report['max_error_percent']:.3f} %   R² {report['r2']:.7f}\n"
+        f"  ∂B/∂p error  RMS {report['gradient_rms_error_percent']:.3f} % of RMS |∂B/∂p|\n"
+        f"  centre field per pair {centre} mT (truth {truth} mT)"
+    )
+
+
+@app.command("map")
+def field_map(
+    currents: Annotated[str, typer.Option(help="Current per pair in A, e.g. 20,0,-5.")],
+    out: Annotated[Path, typer.Option(help="Folder for the PNG maps.")] = Path("field_map"),
+    truth: Annotated[bool, typer.Option(help="Map the Biot-Savart truth instead.")] = False,
+    calibration: CalibrationOption = None,
+    coils: CoilsOption = None,
+) -> None:
+    """PNG maps of |B| and |∂B/∂p| over the workspace's mid-planes z = 0 and y = 0."""
+    from twin.field.biot_savart import BiotSavartField
+    from twin.field.calibration import DEFAULT_FILE, check_current, read_calibration
+    from twin.field.coils import load_coils
+    from twin.field.maps import write_maps
+
+    system = load_coils(coils)
+    amps = parse_currents(currents, system.current_limits.tolist())
+    if truth:
+        model = BiotSavartField(system)
+    else:
+        path = calibration or DEFAULT_FILE
+        fitted = read_calibration(path)
+        check_current(fitted, system, path)
+        model = fitted.field
+    for path in write_maps(model, system, amps, out):
+        typer.echo(f"wrote {path}")
+
+
+def parse_currents(text: str, limits: list[float]) -> list[float]:
+    try:
+        amps = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise TwinError(f"--currents '{text}' must be 3 numbers in A, e.g. 20,0,-5") from None
+    if len(amps) != 3 or not all(math.isfinite(a) for a in amps):
+        raise TwinError(f"--currents '{text}' must be 3 finite numbers in A, e.g. 20,0,-5")
+    for pair, (amp, limit) in enumerate(zip(amps, limits, strict=True), start=1):
+        if abs(amp) > limit:
+            raise TwinError(f"--currents: {amp:g} A on pair {pair} exceeds its {limit:g} A limit")
+    return amps

@@ -7,6 +7,7 @@ validates it and converts it once into the SI dataclass `CoilSystem`.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 import tomllib
 from dataclasses import dataclass
@@ -28,7 +29,6 @@ class _Strict(BaseModel):
 
 
 class _Frame(_Strict):
-    name: str
     description: str
 
 
@@ -205,7 +205,7 @@ def check_coils(c: CoilSystem, peak_current: float, source: str | Path) -> None:
             )
     # Each pair's turns lie on their own spherical shell; disjoint shells cannot touch.
     shells = sorted(pairs, key=lambda p: p.sphere_radius)
-    for inner, outer in zip(shells, shells[1:], strict=False):
+    for inner, outer in itertools.pairwise(shells):
         gap = (outer.sphere_radius - outer.half_diagonal) - (
             inner.sphere_radius + inner.half_diagonal
         )

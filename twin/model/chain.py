@@ -58,11 +58,22 @@ class Chain:
     magnet_count: int
     magnet_thickness: float
     dipole_moment: float  # A·m² per magnet, along +x
+    fibre_stations: tuple[float, ...]  # FBG station arc lengths
 
     @property
     def link_starts(self) -> np.ndarray:
         """Arc length at which each link's frame sits (0 for the base link)."""
         return np.concatenate([[0.0], [f.arc for f in self.flexures]])
+
+    def segment_arcs(self) -> np.ndarray:
+        """Arc lengths of the N segment end points (the paper's Δd averages over these)."""
+        n_segments = len(self.flexures) // 2
+        return self.length * np.arange(1, n_segments + 1) / n_segments
+
+    def locate(self, arc: float) -> tuple[int, float]:
+        """The link holding arc length `arc`, and the distance along it from the link frame."""
+        link = int(np.searchsorted(self.link_starts, arc, side="right")) - 1
+        return link, arc - self.link_starts[link]
 
     def magnet_centres(self) -> np.ndarray:
         """Arc lengths of the magnet centres, stacked beyond the tip."""
@@ -107,6 +118,7 @@ def build_chain(design: Design, magnet_count: int | None = None) -> Chain:
         magnet_count=count,
         magnet_thickness=mag.thickness,
         dipole_moment=mag.dipole_moment,
+        fibre_stations=design.fibre_stations,
     )
 
 

@@ -47,6 +47,7 @@ class ModelOptions:
     configuration: Configuration = "vertical"
     stage: bool = False  # a linear insertion stage along the tube axis at the base
     timestep: float = TIMESTEP
+    base_tilt: float = 0.0  # rad about world y: a mounting error of the plant (mismatch)
 
 
 def mount_quat(configuration: Configuration) -> np.ndarray:
@@ -66,6 +67,13 @@ def mount_quat(configuration: Configuration) -> np.ndarray:
     return quat
 
 
+def mount_rotation(configuration: Configuration) -> np.ndarray:
+    """The base frame's axes as columns in the world: x along the tube, y and z across it."""
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, mount_quat(configuration))
+    return rotation.reshape(3, 3)
+
+
 def mount_position(chain: Chain, configuration: Configuration) -> np.ndarray:
     """The base sits so that the straight tube's tip is at the workspace centre."""
     axis = np.zeros(3)
@@ -83,11 +91,13 @@ def build_spec(chain: Chain, name: str, options: ModelOptions = ModelOptions()) 
     spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
 
-    mount = spec.worldbody.add_body(
-        name="mount",
-        pos=mount_position(chain, options.configuration),
-        quat=mount_quat(options.configuration),
-    )
+    tilt = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(tilt, np.array([0.0, 1.0, 0.0]), options.base_tilt)
+    quat = np.zeros(4)
+    mujoco.mju_mulQuat(quat, tilt, mount_quat(options.configuration))
+    position = np.zeros(3)
+    mujoco.mju_rotVecQuat(position, mount_position(chain, options.configuration), tilt)
+    mount = spec.worldbody.add_body(name="mount", pos=position, quat=quat)
     mount.add_geom(
         name="holder",
         type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -141,8 +151,8 @@ def build_spec(chain: Chain, name: str, options: ModelOptions = ModelOptions()) 
             _add_flexure_joints(body, chain.flexures[j - 1], j - 1, options.fidelity, alpha)
         parent = body
 
+    _add_centreline_sites(spec, chain)
     tip = parent
-    tip.add_site(name="tip", pos=[chain.length - starts[-1], 0, 0], size=[2e-4, 0, 0])
     for k, centre in enumerate(chain.magnet_centres()):
         magnet = tip.add_body(name=f"magnet{k}", pos=[centre - starts[-1], 0, 0])
         _add_inertial(magnet, chain.magnet.mass, 0.0, chain.magnet.inertia)
@@ -161,6 +171,17 @@ def build_spec(chain: Chain, name: str, options: ModelOptions = ModelOptions()) 
     # MuJoCo cameras look along their -z with +y up: x_cam = -y, y_cam = z gives -z_cam = +x.
     tip.add_camera(name="tip_camera", pos=[end, 0, 0], xyaxes=[0, -1, 0, 0, 0, 1])
     return spec
+
+
+def _add_centreline_sites(spec: mujoco.MjSpec, chain: Chain) -> None:
+    """Sites on the tube axis: segment ends (shape metrics), FBG stations (the fibre channel
+    is the tube's bore, so its centreline is the tube's) and the tip."""
+    named = [(f"segment{k:02d}", arc) for k, arc in enumerate(chain.segment_arcs())]
+    named += [(f"fbg{k}", arc) for k, arc in enumerate(chain.fibre_stations)]
+    named.append(("tip", chain.length))
+    for name, arc in named:
+        link, offset = chain.locate(min(arc, np.nextafter(chain.length, 0)))
+        spec.body(f"link{link:02d}").add_site(name=name, pos=[offset, 0, 0], size=[2e-4, 0, 0])
 
 
 def _add_inertial(body: mujoco.MjsBody, mass: float, com: float, inertia) -> None:

@@ -19,6 +19,7 @@
             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
             <joint name="f01_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
             <geom name="link02" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+            <site name="segment00" size="0.0002" pos="0.000833333 0 0"/>
             <body name="link03" pos="0.00166667 0 0">
               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
               <joint name="f02_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -27,6 +28,7 @@
                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                 <joint name="f03_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                 <geom name="link04" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                <site name="segment01" size="0.0002" pos="0.000833333 0 0"/>
                 <body name="link05" pos="0.00166667 0 0">
                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                   <joint name="f04_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -35,6 +37,7 @@
                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                     <joint name="f05_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                     <geom name="link06" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                    <site name="segment02" size="0.0002" pos="0.000833333 0 0"/>
                     <body name="link07" pos="0.00166667 0 0">
                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                       <joint name="f06_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -43,6 +46,8 @@
                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                         <joint name="f07_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                         <geom name="link08" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                        <site name="segment03" size="0.0002" pos="0.000833333 0 0"/>
+                        <site name="fbg0" size="0.0002"/>
                         <body name="link09" pos="0.00166667 0 0">
                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                           <joint name="f08_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -51,6 +56,7 @@
                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                             <joint name="f09_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                             <geom name="link10" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                            <site name="segment04" size="0.0002" pos="0.000833333 0 0"/>
                             <body name="link11" pos="0.00166667 0 0">
                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                               <joint name="f10_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -59,6 +65,7 @@
                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                 <joint name="f11_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                 <geom name="link12" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                <site name="segment05" size="0.0002" pos="0.000833333 0 0"/>
                                 <body name="link13" pos="0.00166667 0 0">
                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                   <joint name="f12_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -67,6 +74,7 @@
                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                     <joint name="f13_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                     <geom name="link14" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                    <site name="segment06" size="0.0002" pos="0.000833333 0 0"/>
                                     <body name="link15" pos="0.00166667 0 0">
                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                       <joint name="f14_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -75,6 +83,7 @@
                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                         <joint name="f15_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                         <geom name="link16" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                        <site name="segment07" size="0.0002" pos="0.000833333 0 0"/>
                                         <body name="link17" pos="0.00166667 0 0">
                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                           <joint name="f16_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -83,6 +92,7 @@
                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                             <joint name="f17_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                             <geom name="link18" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                            <site name="segment08" size="0.0002" pos="0.000833333 0 0"/>
                                             <body name="link19" pos="0.00166667 0 0">
                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                               <joint name="f18_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -91,6 +101,7 @@
                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                 <joint name="f19_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                 <geom name="link20" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                <site name="segment09" size="0.0002" pos="0.000833333 0 0"/>
                                                 <body name="link21" pos="0.00166667 0 0">
                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                   <joint name="f20_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -99,6 +110,8 @@
                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                     <joint name="f21_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                     <geom name="link22" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                    <site name="segment10" size="0.0002" pos="0.000833333 0 0"/>
+                                                    <site name="fbg1" size="0.0002" pos="0.00166667 0 0"/>
                                                     <body name="link23" pos="0.00166667 0 0">
                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                       <joint name="f22_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -107,6 +120,7 @@
                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                         <joint name="f23_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                         <geom name="link24" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                        <site name="segment11" size="0.0002" pos="0.000833333 0 0"/>
                                                         <body name="link25" pos="0.00166667 0 0">
                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                           <joint name="f24_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -115,6 +129,7 @@
                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                             <joint name="f25_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                             <geom name="link26" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                            <site name="segment12" size="0.0002" pos="0.000833333 0 0"/>
                                                             <body name="link27" pos="0.00166667 0 0">
                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                               <joint name="f26_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -123,6 +138,7 @@
                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                 <joint name="f27_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                 <geom name="link28" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                <site name="segment13" size="0.0002" pos="0.000833333 0 0"/>
                                                                 <body name="link29" pos="0.00166667 0 0">
                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                   <joint name="f28_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -131,6 +147,7 @@
                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                     <joint name="f29_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                     <geom name="link30" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                    <site name="segment14" size="0.0002" pos="0.000833333 0 0"/>
                                                                     <body name="link31" pos="0.00166667 0 0">
                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                       <joint name="f30_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -139,6 +156,7 @@
                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                         <joint name="f31_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                         <geom name="link32" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                        <site name="segment15" size="0.0002" pos="0.000833333 0 0"/>
                                                                         <body name="link33" pos="0.00166667 0 0">
                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                           <joint name="f32_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -147,6 +165,7 @@
                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                             <joint name="f33_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                             <geom name="link34" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                            <site name="segment16" size="0.0002" pos="0.000833333 0 0"/>
                                                                             <body name="link35" pos="0.00166667 0 0">
                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                               <joint name="f34_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -155,6 +174,7 @@
                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                 <joint name="f35_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                 <geom name="link36" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                <site name="segment17" size="0.0002" pos="0.000833333 0 0"/>
                                                                                 <body name="link37" pos="0.00166667 0 0">
                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                   <joint name="f36_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -163,6 +183,8 @@
                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                     <joint name="f37_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                     <geom name="link38" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                    <site name="segment18" size="0.0002" pos="0.000833333 0 0"/>
+                                                                                    <site name="fbg2" size="0.0002"/>
                                                                                     <body name="link39" pos="0.00166667 0 0">
                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                       <joint name="f38_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -171,6 +193,7 @@
                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                         <joint name="f39_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                         <geom name="link40" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                        <site name="segment19" size="0.0002" pos="0.000833333 0 0"/>
                                                                                         <body name="link41" pos="0.00166667 0 0">
                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                           <joint name="f40_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -179,6 +202,7 @@
                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                             <joint name="f41_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                             <geom name="link42" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                            <site name="segment20" size="0.0002" pos="0.000833333 0 0"/>
                                                                                             <body name="link43" pos="0.00166667 0 0">
                                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                               <joint name="f42_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -187,6 +211,7 @@
                                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                 <joint name="f43_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                 <geom name="link44" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                <site name="segment21" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                 <body name="link45" pos="0.00166667 0 0">
                                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                   <joint name="f44_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -195,6 +220,7 @@
                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                     <joint name="f45_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                     <geom name="link46" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                    <site name="segment22" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                     <body name="link47" pos="0.00166667 0 0">
                                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                       <joint name="f46_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -203,6 +229,7 @@
                                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                         <joint name="f47_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                         <geom name="link48" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                        <site name="segment23" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                         <body name="link49" pos="0.00166667 0 0">
                                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                           <joint name="f48_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -211,6 +238,7 @@
                                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                             <joint name="f49_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                             <geom name="link50" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                            <site name="segment24" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                             <body name="link51" pos="0.00166667 0 0">
                                                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                               <joint name="f50_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -219,14 +247,17 @@
                                                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                 <joint name="f51_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                 <geom name="link52" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                <site name="segment25" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                 <body name="link53" pos="0.00166667 0 0">
                                                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                   <joint name="f52_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                                   <geom name="link53" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                  <site name="fbg3" size="0.0002"/>
                                                                                                                   <body name="link54" pos="0.00166667 0 0">
                                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                     <joint name="f53_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                     <geom name="link54" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                    <site name="segment26" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                     <body name="link55" pos="0.00166667 0 0">
                                                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                       <joint name="f54_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -235,6 +266,7 @@
                                                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                         <joint name="f55_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                         <geom name="link56" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                        <site name="segment27" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                         <body name="link57" pos="0.00166667 0 0">
                                                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                           <joint name="f56_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -243,6 +275,7 @@
                                                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                             <joint name="f57_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                             <geom name="link58" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                            <site name="segment28" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                             <body name="link59" pos="0.00166667 0 0">
                                                                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                               <joint name="f58_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -251,6 +284,7 @@
                                                                                                                                 <inertial pos="0.000416667 0 0" mass="2.30584e-05" diaginertia="2.8823e-11 1.57459e-11 1.57459e-11"/>
                                                                                                                                 <joint name="f59_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                                 <geom name="link60" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                                <site name="segment29" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                                 <site name="tip" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                                 <camera name="tip_camera" quat="-0.5 -0.5 0.5 0.5" pos="0.00283333 0 0"/>
                                                                                                                                 <body name="magnet0" pos="0.00133333 0 0">

@@ -23,6 +23,7 @@
             <joint name="f01_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
             <joint name="f01_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
             <geom name="link02" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+            <site name="segment00" size="0.0002" pos="0.000833333 0 0"/>
             <body name="link03" pos="0.00166667 0 0">
               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
               <joint name="f02_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -35,18 +36,21 @@
                 <joint name="f03_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                 <joint name="f03_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                 <geom name="link04" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                <site name="segment01" size="0.0002" pos="0.000833333 0 0"/>
                 <body name="link05" pos="0.00166667 0 0">
                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                   <joint name="f04_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
                   <joint name="f04_gamma" stiffness="0.677419" armature="1e-07" damping="0.130954"/>
                   <joint name="f04_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                   <geom name="link05" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                  <site name="fbg0" size="0.0002" pos="0.00125 0 0"/>
                   <body name="link06" pos="0.00166667 0 0">
                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                     <joint name="f05_beta" stiffness="0.677419" armature="1e-07" damping="0.130954" axis="0 1 0"/>
                     <joint name="f05_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                     <joint name="f05_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                     <geom name="link06" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                    <site name="segment02" size="0.0002" pos="0.000833333 0 0"/>
                     <body name="link07" pos="0.00166667 0 0">
                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                       <joint name="f06_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -59,6 +63,7 @@
                         <joint name="f07_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                         <joint name="f07_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                         <geom name="link08" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                        <site name="segment03" size="0.0002" pos="0.000833333 0 0"/>
                         <body name="link09" pos="0.00166667 0 0">
                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                           <joint name="f08_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -71,6 +76,7 @@
                             <joint name="f09_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                             <joint name="f09_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                             <geom name="link10" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                            <site name="segment04" size="0.0002" pos="0.000833333 0 0"/>
                             <body name="link11" pos="0.00166667 0 0">
                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                               <joint name="f10_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -83,6 +89,7 @@
                                 <joint name="f11_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                 <joint name="f11_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                 <geom name="link12" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                <site name="segment05" size="0.0002" pos="0.000833333 0 0"/>
                                 <body name="link13" pos="0.00166667 0 0">
                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                   <joint name="f12_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -95,6 +102,7 @@
                                     <joint name="f13_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                     <joint name="f13_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                     <geom name="link14" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                    <site name="segment06" size="0.0002" pos="0.000833333 0 0"/>
                                     <body name="link15" pos="0.00166667 0 0">
                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                       <joint name="f14_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -107,6 +115,8 @@
                                         <joint name="f15_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                         <joint name="f15_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                         <geom name="link16" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                        <site name="segment07" size="0.0002" pos="0.000833333 0 0"/>
+                                        <site name="fbg1" size="0.0002" pos="0.000416667 0 0"/>
                                         <body name="link17" pos="0.00166667 0 0">
                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                           <joint name="f16_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -119,6 +129,7 @@
                                             <joint name="f17_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                             <joint name="f17_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                             <geom name="link18" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                            <site name="segment08" size="0.0002" pos="0.000833333 0 0"/>
                                             <body name="link19" pos="0.00166667 0 0">
                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                               <joint name="f18_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -131,6 +142,7 @@
                                                 <joint name="f19_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                 <joint name="f19_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                 <geom name="link20" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                <site name="segment09" size="0.0002" pos="0.000833333 0 0"/>
                                                 <body name="link21" pos="0.00166667 0 0">
                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                   <joint name="f20_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -143,6 +155,7 @@
                                                     <joint name="f21_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                     <joint name="f21_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                     <geom name="link22" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                    <site name="segment10" size="0.0002" pos="0.000833333 0 0"/>
                                                     <body name="link23" pos="0.00166667 0 0">
                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                       <joint name="f22_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -155,6 +168,7 @@
                                                         <joint name="f23_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                         <joint name="f23_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                         <geom name="link24" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                        <site name="segment11" size="0.0002" pos="0.000833333 0 0"/>
                                                         <body name="link25" pos="0.00166667 0 0">
                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                           <joint name="f24_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -167,6 +181,8 @@
                                                             <joint name="f25_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                             <joint name="f25_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                             <geom name="link26" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                            <site name="segment12" size="0.0002" pos="0.000833333 0 0"/>
+                                                            <site name="fbg2" size="0.0002" pos="0.00125 0 0"/>
                                                             <body name="link27" pos="0.00166667 0 0">
                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                               <joint name="f26_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -179,6 +195,7 @@
                                                                 <joint name="f27_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                 <joint name="f27_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                 <geom name="link28" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                <site name="segment13" size="0.0002" pos="0.000833333 0 0"/>
                                                                 <body name="link29" pos="0.00166667 0 0">
                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                   <joint name="f28_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -191,6 +208,7 @@
                                                                     <joint name="f29_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                     <joint name="f29_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                     <geom name="link30" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                    <site name="segment14" size="0.0002" pos="0.000833333 0 0"/>
                                                                     <body name="link31" pos="0.00166667 0 0">
                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                       <joint name="f30_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -203,6 +221,7 @@
                                                                         <joint name="f31_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                         <joint name="f31_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                         <geom name="link32" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                        <site name="segment15" size="0.0002" pos="0.000833333 0 0"/>
                                                                         <body name="link33" pos="0.00166667 0 0">
                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                           <joint name="f32_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -215,6 +234,7 @@
                                                                             <joint name="f33_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                             <joint name="f33_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                             <geom name="link34" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                            <site name="segment16" size="0.0002" pos="0.000833333 0 0"/>
                                                                             <body name="link35" pos="0.00166667 0 0">
                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                               <joint name="f34_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -227,18 +247,21 @@
                                                                                 <joint name="f35_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                                 <joint name="f35_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                                 <geom name="link36" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                <site name="segment17" size="0.0002" pos="0.000833333 0 0"/>
                                                                                 <body name="link37" pos="0.00166667 0 0">
                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                   <joint name="f36_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
                                                                                   <joint name="f36_gamma" stiffness="0.677419" armature="1e-07" damping="0.130954"/>
                                                                                   <joint name="f36_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                                   <geom name="link37" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                  <site name="fbg3" size="0.0002" pos="0.000416667 0 0"/>
                                                                                   <body name="link38" pos="0.00166667 0 0">
                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                     <joint name="f37_beta" stiffness="0.677419" armature="1e-07" damping="0.130954" axis="0 1 0"/>
                                                                                     <joint name="f37_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                                     <joint name="f37_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                                     <geom name="link38" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                    <site name="segment18" size="0.0002" pos="0.000833333 0 0"/>
                                                                                     <body name="link39" pos="0.00166667 0 0">
                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                       <joint name="f38_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -251,6 +274,7 @@
                                                                                         <joint name="f39_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                                         <joint name="f39_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                                         <geom name="link40" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                        <site name="segment19" size="0.0002" pos="0.000833333 0 0"/>
                                                                                         <body name="link41" pos="0.00166667 0 0">
                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                           <joint name="f40_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434" axis="0 1 0"/>
@@ -263,6 +287,7 @@
                                                                                             <joint name="f41_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000471434"/>
                                                                                             <joint name="f41_alpha" stiffness="0.248123" armature="1e-07" damping="0.0479654" axis="1 0 0"/>
                                                                                             <geom name="link42" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                            <site name="segment20" size="0.0002" pos="0.000833333 0 0"/>
                                                                                             <site name="tip" size="0.0002" pos="0.000833333 0 0"/>
                                                                                             <camera name="tip_camera" quat="-0.5 -0.5 0.5 0.5" pos="0.00283333 0 0"/>
                                                                                             <body name="magnet0" pos="0.00133333 0 0">

@@ -1,0 +1,1 @@
+"""Stage 6: controllers — from an estimate to coil currents (open-loop programmes, PI)."""

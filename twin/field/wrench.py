@@ -1,0 +1,58 @@
+"""The magnetic wrench on the tip magnets, each a point dipole at its own position.
+
+τ = μ × B and F = (μ·∇)B (paper Sec. III-B; in the curl-free coil field (μ·∇)B = ∇(μ·B)).
+Each physics step the plant evaluates the field model once for all magnets as one batch,
+then calls `magnet_wrench`, and applies the result per magnet or, for magnets fixed to one
+body, as `wrench_about` the point where the simulator applies a body's wrench.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twin.errors import TwinError
+
+
+def check_moments(moments: np.ndarray) -> np.ndarray:
+    """(n, 3) world-frame dipole moments in A·m², rejected once at set-up if any is zero or
+    not finite (a magnet without a moment is a modelling mistake, not a physics result)."""
+    m = np.asarray(moments, dtype=float)
+    if m.ndim != 2 or m.shape[1] != 3 or len(m) == 0:
+        raise TwinError(f"magnet moments must be an (n, 3) array in A·m², got shape {m.shape}")
+    norms = np.linalg.norm(m, axis=1)
+    bad = ~(np.isfinite(norms) & (norms > 0))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise TwinError(
+            f"magnet {k} has moment {m[k].tolist()} A·m² — every tip magnet needs a finite, "
+            "nonzero dipole moment (check magnets.dipole_moment_Am2)"
+        )
+    return m
+
+
+def magnet_wrench(
+    B: np.ndarray, dBdp: np.ndarray, moments: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forces (n, 3) N at each magnet's centre and torques (n, 3) N·m on it, from the field
+    B (n, 3) T and its gradient dBdp (n, 3, 3) T/m (dBdp[k, i, j] = ∂B_i/∂p_j) there."""
+    forces = (dBdp @ moments[:, :, None])[:, :, 0]  # F_i = Σ_j μ_j ∂B_i/∂p_j
+    return forces, _cross(moments, B)
+
+
+def wrench_about(
+    point: np.ndarray, positions: np.ndarray, forces: np.ndarray, torques: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The magnets' total force (3,) and torque (3,) about `point`, for magnets on one body."""
+    moment_of_forces = _cross(positions - point, forces)
+    return forces.sum(axis=0), (torques + moment_of_forces).sum(axis=0)
+
+
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b; np.cross costs several times more on a few rows."""
+    return a.take(_NEXT, axis=1) * b.take(_PREV, axis=1) - a.take(_PREV, axis=1) * b.take(
+        _NEXT, axis=1
+    )

@@ -1,0 +1,184 @@
+"""The one simulation loop. Headless scenario runs and the viewer both drive it.
+
+Around the loop the data flows one way: plant -> sensors -> estimator -> controller ->
+coil currents -> plant. Each stage sees only the narrow types below; it runs at its own rate:
+the plant every physics step, each sensor at its own rate, estimator and controller (and the
+recorder) at the control rate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from twin.plant import Plant, PlantState
+from twin.plant.plant import ON_STOP, PAST_STOP
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What the estimator believes about the tube; `sources` holds each contributor's own
+    estimate (e.g. the quasi-static model's) under its name."""
+
+    time: float
+    tip_position: np.ndarray
+    tip_rotation: np.ndarray
+    segment_positions: np.ndarray
+    magnet_positions: np.ndarray
+    converged: bool = True  # False when a model solve or filter did not converge
+    sources: Mapping[str, Estimate] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Command:
+    currents: np.ndarray  # (3,) A, what the amplifiers are asked for
+    field: np.ndarray  # (3,) T, the field the controller wanted at the tip
+    saturated: bool  # the coils could not make it: `currents` were scaled down
+
+
+class Sensor(Protocol):
+    name: str
+    rate_hz: float
+
+    def measure(self, truth: PlantState) -> object: ...
+
+
+class Estimator(Protocol):
+    def reset(self) -> None: ...
+
+    def update(
+        self, time: float, measurements: Mapping[str, object], currents: np.ndarray
+    ) -> Estimate: ...
+
+
+class Controller(Protocol):
+    def reset(self) -> None: ...
+
+    def update(self, time: float, estimate: Estimate) -> Command: ...
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One control tick as recorded: the truth, the estimate and the command that followed."""
+
+    truth: PlantState
+    estimate: Estimate
+    command: Command
+
+
+@dataclass
+class Health:
+    """Numerical trouble is counted, never silent."""
+
+    ticks: int = 0
+    saturated_ticks: int = 0
+    unconverged_ticks: int = 0
+    on_stop_ticks: int = 0
+    past_stop_ticks: int = 0
+    worst_stop_ratio: float = 0.0
+    non_finite: bool = False
+    mujoco_warnings: dict[str, int] = field(default_factory=dict)
+    wall_seconds: float = 0.0
+    sim_seconds: float = 0.0
+
+    def as_dict(self) -> dict[str, object]:
+        ticks = max(self.ticks, 1)
+        return {
+            "ok": not (self.non_finite or self.mujoco_warnings or self.past_stop_ticks),
+            "non_finite": self.non_finite,
+            "mujoco_warnings": dict(self.mujoco_warnings),
+            "saturated_fraction": self.saturated_ticks / ticks,
+            "unconverged_fraction": self.unconverged_ticks / ticks,
+            "on_stop_fraction": self.on_stop_ticks / ticks,
+            "past_stop_fraction": self.past_stop_ticks / ticks,
+            "worst_stop_ratio": self.worst_stop_ratio,
+            "real_time_factor": self.sim_seconds / self.wall_seconds if self.wall_seconds else 0.0,
+        }
+
+
+class SimLoop:
+    def __init__(
+        self,
+        plant: Plant,
+        estimator: Estimator,
+        controller: Controller,
+        control_hz: float,
+        sensors: tuple[Sensor, ...] = (),
+    ) -> None:
+        self.plant = plant
+        self.estimator = estimator
+        self.controller = controller
+        self.sensors = sensors
+        self._control_steps = max(1, round(1.0 / (control_hz * plant.timestep)))
+        self._sensor_steps = {
+            s.name: max(1, round(1.0 / (s.rate_hz * plant.timestep))) for s in sensors
+        }
+        self.reset()
+
+    @property
+    def time(self) -> float:
+        return self._step * self.plant.timestep
+
+    def reset(self) -> None:
+        self.plant.reset()
+        self.estimator.reset()
+        self.controller.reset()
+        self._step = 0
+        self._measurements: dict[str, object] = {}
+        self.samples: list[Sample] = []
+        self.health = Health()
+
+    def run(self, duration: float, on_sample: Callable[[Sample], None] | None = None) -> bool:
+        """Advance by `duration` seconds of simulated time; False if the plant blew up."""
+        end = self._step + math.ceil(duration / self.plant.timestep - 1e-9)
+        start = time.perf_counter()
+        try:
+            while self._step < end:
+                sample = self._tick()
+                if sample is not None and on_sample is not None:
+                    on_sample(sample)
+                if self.health.non_finite:
+                    return False
+            return True
+        finally:
+            self.health.wall_seconds += time.perf_counter() - start
+            self.health.sim_seconds = self.time
+            self.health.mujoco_warnings = self.plant.warnings()
+
+    def _tick(self) -> Sample | None:
+        sample = None
+        for sensor in self.sensors:
+            if self._step % self._sensor_steps[sensor.name] == 0:
+                self._measurements[sensor.name] = sensor.measure(self.plant.state())
+        if self._step % self._control_steps == 0:
+            sample = self._control()
+        self.plant.step()
+        self._step += 1
+        return sample
+
+    def _control(self) -> Sample | None:
+        truth = self.plant.state()
+        if not self.plant.is_finite():
+            self.health.non_finite = True
+            return None
+        estimate = self.estimator.update(truth.time, self._measurements, truth.currents)
+        command = self.controller.update(truth.time, estimate)
+        self.plant.set_currents(command.currents)
+        sample = Sample(truth, estimate, command)
+        self.samples.append(sample)
+        self._count(sample)
+        return sample
+
+    def _count(self, sample: Sample) -> None:
+        h = self.health
+        h.ticks += 1
+        h.saturated_ticks += sample.command.saturated
+        h.unconverged_ticks += not sample.estimate.converged
+        h.on_stop_ticks += sample.truth.stop_ratio >= ON_STOP
+        h.past_stop_ticks += sample.truth.stop_ratio > PAST_STOP
+        h.worst_stop_ratio = max(h.worst_stop_ratio, sample.truth.stop_ratio)

@@ -1,0 +1,346 @@
+"""Quasi-static equilibrium of the tube under gravity and a magnetic field, with motion limits.
+
+Eq. 9–10 (τ = Jᵀ W, with gravity on every link and the magnetic wrench on the tip magnets)
+are the stationarity conditions of the total potential energy
+
+    U(q) = ½ Σ k_d q_d² − Σ_b m_b g·p_b − Σ_k μ_k·B(p_k),
+
+and with the flexures' built-in stops the well-posed problem is min U subject to
+|q_primary| ≤ θ_i^max, whose KKT conditions are Eq. 10 plus the stop reactions.
+
+Algorithm: projected Newton (Bertsekas 1982) on the box, with the analytic Hessian. Why:
+the primary stiffness (2.4e-3 N·m/rad) is of the order of the geometric stiffness of gravity
+and field, and 280× below the auxiliary one, so the problem is badly scaled and strongly
+nonlinear. Measured on the three `twin bench quasistatic` cases (126 DoF, cold start):
+L-BFGS-B with the analytic gradient needed 47–151 evaluations (16–47 ms), and still 13–67
+(5–24 ms) with the coordinates scaled by √k; fsolve on the KKT residual with a finite-
+difference Jacobian ~140 evaluations (~20 ms). Newton converges in 3–6 iterations from the
+straight tube and 1–3 warm, each one O(n) gradient, one O(n²) Hessian and one ≤126×126
+Cholesky (~0.25 ms in all). The active set changes freely through the projection, so one
+iteration can put dozens of joints on their stops. Where the load makes the tube unstable
+(the Hessian is indefinite) the step also follows the most negative curvature, so the
+solver does not stall on a saddle.
+
+The Hessian is exact for any field whose gradient is constant over the magnets (uniform,
+linear); for a general coil field the term with the field's second derivative, which the
+`field` callable does not provide, is left out. That only affects the rate of convergence:
+the gradient — and so the KKT test that decides convergence — is exact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eigh
+from scipy.linalg.lapack import dpotrf, dpotrs
+
+from twin.errors import TwinError
+from twin.model.chain import Chain, Fidelity
+from twin.model.mjcf import Configuration
+from twin.quasistatic.kinematics import (
+    Frames,
+    Kinematics,
+    build_kinematics,
+    cross,
+    forward,
+    segment_positions,
+    skew,
+    tip_position,
+)
+
+# field(points (n, 3)) -> (B (n, 3) in T, dBdp (n, 3, 3) in T/m with dBdp[k, i, j] = ∂B_i/∂p_j)
+Field = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s², world -z, as in the MuJoCo model
+TOLERANCE = 1e-10  # rad: largest projected-gradient step g/k allowed at a solution
+MAX_ITERATIONS = 100  # a cold start takes 3–6, a warm one 1–3
+ARMIJO = 1e-4  # sufficient-decrease fraction of the line search
+MIN_STEP = 1e-6  # the line search gives up below this fraction of the Newton step
+ENERGY_ROUNDING = 1e-13  # relative slack for rounding in U when comparing energies
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """One solve: the shape and whether it is a KKT point of the limited energy."""
+
+    q: np.ndarray  # (n,) generalised coordinates, MuJoCo qpos order
+    joint_positions: np.ndarray  # (2N, 3) joint points r_j, m
+    segment_positions: np.ndarray  # (N, 3) segment end points (Δd averages over these)
+    tip_position: np.ndarray  # (3,) tube tip, arc L
+    tip_rotation: np.ndarray  # (3, 3) orientation of the last link (x along the tube)
+    magnet_positions: np.ndarray  # (M, 3)
+    on_stop: np.ndarray  # (2N,) int: +1 / -1 primary on its upper / lower stop, 0 free
+    converged: bool
+    iterations: int
+    kkt_residual: float  # rad, max |q - clip(q - g/k)| over the coordinates
+    energy: float  # J
+
+
+@dataclass(frozen=True)
+class _State:
+    """Everything known at one configuration after one FK and one field evaluation."""
+
+    q: np.ndarray
+    frames: Frames
+    moment: np.ndarray  # (3,) dipole μ of each magnet (all ride on the last link), A·m²
+    B: np.ndarray  # (M, 3)
+    dBdp: np.ndarray  # (M, 3, 3)
+    energy: float
+
+
+class QuasiStaticModel:
+    """The paper's quasi-static model (III-A, App. A) of one tube, mounted as in the twin.
+
+    `solve` is warm-started from the previous solution (the straight tube at first) because
+    the estimator and controller call it every control step with a slowly changing field.
+    """
+
+    def __init__(
+        self,
+        chain: Chain,
+        fidelity: Fidelity = "spherical",
+        configuration: Configuration = "vertical",
+        *,
+        moment_scale: float = 1.0,
+        gravity: np.ndarray = GRAVITY,
+        tolerance: float = TOLERANCE,
+        max_iterations: int = MAX_ITERATIONS,
+    ) -> None:
+        self.kin: Kinematics = build_kinematics(chain, fidelity, configuration)
+        self.moment_scale = moment_scale
+        self.gravity = np.asarray(gravity, dtype=float)
+        self.tolerance = tolerance
+        self.max_iterations = max_iterations
+        kin = self.kin
+        self._link_weight = kin.link_mass[1:, None] * self.gravity  # link 0 never moves
+        self._magnet_weight = kin.magnet_mass * self.gravity
+        self._moment = moment_scale * kin.dipole_moment
+        self._bound = kin.limit  # inf where a coordinate has no stop
+        self._stop_scale = float(kin.limit[kin.primary].min())
+        self._diagonal = np.diag_indices(kin.n_dof)
+        self._warm = np.zeros(kin.n_dof)
+
+    @property
+    def n_dof(self) -> int:
+        return self.kin.n_dof
+
+    def reset(self) -> None:
+        """Forget the warm start: the next solve starts from the straight tube."""
+        self._warm = np.zeros(self.n_dof)
+
+    # --- energy and its derivatives -------------------------------------------------------
+
+    def energy(self, q: np.ndarray, field: Field) -> float:
+        """U(q): elastic, gravitational and magnetic potential energy, J."""
+        return self._state(np.asarray(q, dtype=float), field).energy
+
+    def gradient(self, q: np.ndarray, field: Field) -> np.ndarray:
+        """∂U/∂q = τ − Jᵀ W (Eq. 10 residual): elastic torque less the load's joint torque."""
+        return self._gradient(self._state(np.asarray(q, dtype=float), field))[0]
+
+    def hessian(self, q: np.ndarray, field: Field) -> np.ndarray:
+        """∂²U/∂q² (exact where ∂B/∂p is constant over the magnets)."""
+        state = self._state(np.asarray(q, dtype=float), field)
+        upper = np.triu(self._hessian(state, *self._gradient(state)[1:]))
+        return upper + np.triu(upper, 1).T
+
+    def _state(self, q: np.ndarray, field: Field) -> _State:
+        kin = self.kin
+        frames = forward(kin, q)
+        B, dBdp = _evaluate_field(field, frames.magnet)
+        moment = self._moment * frames.magnet_axis
+        energy = (
+            0.5 * np.dot(kin.stiffness * q, q)
+            - self._link_weight.ravel() @ frames.com[1:].ravel()
+            - self._magnet_weight @ frames.magnet.sum(axis=0)
+            - moment @ B.sum(axis=0)
+        )
+        return _State(q, frames, moment, B, dBdp, float(energy))
+
+    def _gradient(self, s: _State) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The O(n) backward accumulation of the distal load at every joint.
+
+        Each joint carries the net force S_F and moment of everything beyond it; a hinge
+        of axis ω through r_j feels ω·[(S_M − r_j × S_F)], S_M the moment about the origin.
+        The magnet force is f = ∇(μ·B) = (∂B/∂p)ᵀμ (= (μ·∇)B when curl-free), the exact
+        derivative of the energy, and the magnet torque is μ × B.
+        """
+        kin, frames = self.kin, s.frames
+        magnet_force = self._magnet_weight + s.moment @ s.dBdp  # (∂B/∂p)ᵀμ per magnet
+        torque = cross(s.moment, s.B.sum(axis=0))
+        # Per moving link: force, moment about the origin and p⊗F (for the Hessian); the
+        # magnets ride on the last link.
+        force = self._link_weight.copy()
+        force[-1] += magnet_force.sum(axis=0)
+        moment = cross(frames.com[1:], self._link_weight)
+        moment[-1] += cross(frames.magnet, magnet_force).sum(axis=0) + torque
+        pf = frames.com[1:, :, None] * self._link_weight[:, None, :]
+        pf[-1] += frames.magnet.T @ magnet_force
+        S_F = _distal_sum(force)
+        about_joint = _distal_sum(moment) - cross(frames.joint, S_F)
+        load = (self._per_joint(frames.axis) * about_joint[:, None, :]).sum(axis=2).ravel()
+        return kin.stiffness * s.q - load, S_F, _distal_sum(pf), torque
+
+    def _per_joint(self, x: np.ndarray) -> np.ndarray:
+        """(n, 3) per coordinate -> (2N, c, 3): both fidelities keep c coordinates per joint."""
+        return x.reshape(self.kin.n_joints, -1, 3)
+
+    def _hessian(
+        self, s: _State, S_F: np.ndarray, S_PF: np.ndarray, torque: np.ndarray
+    ) -> np.ndarray:
+        """The upper triangle of ∂²U/∂q², assembled from rank-3 blocks.
+
+        A rotation q_a turns everything distal of it about (ω_a, r_a). For a ≤ d (a proximal
+        or earlier in the same joint), with d at joint j:
+          H_ad = k_d δ_ad + ω_a·(W_d − V_d) + W_a·ω_d,
+          V_d = (A_j − tr A_j + D − tr D − [T]×)·ω_d,  A_j = Σ_distal (p_b − r_j)⊗F_b,
+          D = Σ_k B_k⊗μ_k,  T = Σ_k μ_k × B_k,
+          W_d = Σ_k [μ_k]× G_k [p_k − r_j]×·ω_d,  G_k = ∂B/∂p at magnet k.
+        V comes from the lever arms and μ turning in a fixed load, W from the field seen by
+        the moved magnets (exact when G is constant; ∂G/∂p is not available).
+        """
+        frames = s.frames
+        eye = np.eye(3)
+        A = S_PF - frames.joint[:, :, None] * S_F[:, None, :]
+        D = np.outer(s.B.sum(axis=0), s.moment)
+        trace = A[:, 0, 0] + A[:, 1, 1] + A[:, 2, 2] + (D[0, 0] + D[1, 1] + D[2, 2])
+        V_map = A + (D - skew(torque)) - trace[:, None, None] * eye
+        mu_G = skew(s.moment) @ s.dBdp  # (M, 3, 3)
+        W_map = (mu_G @ skew(frames.magnet)).sum(axis=0) - mu_G.sum(axis=0) @ skew(frames.joint)
+        omega = self._per_joint(frames.axis)
+        W = (omega @ W_map.transpose(0, 2, 1)).reshape(-1, 3)
+        W_minus_V = (omega @ (W_map - V_map).transpose(0, 2, 1)).reshape(-1, 3)
+        # On and above the diagonal ω_a·(W − V)_d + W_a·ω_d is one (n × 6)(6 × n) product.
+        # Only that triangle is filled correctly: the Cholesky and eigensolver read no other.
+        H = np.hstack([frames.axis, W]) @ np.hstack([W_minus_V, frames.axis]).T
+        H[self._diagonal] += self.kin.stiffness
+        return H
+
+    # --- the solver ------------------------------------------------------------------------
+
+    def solve(self, field: Field, q0: np.ndarray | None = None) -> Equilibrium:
+        """Minimise U on the box of primary stops, from q0 or else the previous solution."""
+        kin = self.kin
+        start = self._warm if q0 is None else np.asarray(q0, dtype=float)
+        if start.shape != (kin.n_dof,):
+            raise TwinError(f"q0 has shape {start.shape}; this model has {kin.n_dof} coordinates")
+        state = self._state(np.clip(start, -self._bound, self._bound), field)
+        converged = False
+        iterations = 0
+        while True:
+            grad, S_F, S_PF, torque = self._gradient(state)
+            residual = self._kkt_residual(state.q, grad)
+            converged = residual <= self.tolerance
+            if converged or iterations == self.max_iterations:
+                break
+            step = self._newton_step(state, grad, self._hessian(state, S_F, S_PF, torque), residual)
+            accepted = self._line_search(state, grad, step, field)
+            if accepted is None:  # no descent left along the step: report, do not hide
+                break
+            state = accepted
+            iterations += 1
+        # Even an unconverged iterate is feasible and lower in energy than the start.
+        self._warm = state.q
+        return self._result(state, converged, iterations, residual)
+
+    def _kkt_residual(self, q: np.ndarray, grad: np.ndarray) -> float:
+        """max |q − P(q − g/k)|: zero exactly at a KKT point of the box problem (rad)."""
+        projected = np.clip(q - grad / self.kin.stiffness, -self._bound, self._bound)
+        return float(np.max(np.abs(q - projected)))
+
+    def _newton_step(
+        self, state: _State, grad: np.ndarray, H: np.ndarray, residual: float
+    ) -> np.ndarray:
+        """Newton step on the free coordinates; those at a stop and pushed into it stay there.
+
+        "At a stop" is within min(residual, 1e-3·limit) of it (Bertsekas' ε-active set), so
+        a coordinate creeping towards its stop is fixed before it zigzags.
+        """
+        q = state.q
+        near = self._bound - np.abs(q) <= min(residual, 1e-3 * self._stop_scale)
+        free = ~(near & (grad * np.sign(q) < 0))
+        # The fixed ones take the elastic-scaled gradient step, which the projection turns
+        # into "go onto the stop" (Bertsekas' diagonal block for the ε-active set).
+        step = -grad / self.kin.stiffness
+        if free.all():
+            step[:] = _descent_step(H, grad, self._stop_scale)
+        else:
+            step[free] = _descent_step(H[free][:, free], grad[free], self._stop_scale)
+        return step
+
+    def _line_search(
+        self, state: _State, grad: np.ndarray, step: np.ndarray, field: Field
+    ) -> _State | None:
+        """Armijo backtracking along the projected arc P(q + t·step)."""
+        t = 1.0
+        while t >= MIN_STEP:
+            q = np.clip(state.q + t * step, -self._bound, self._bound)
+            trial = self._state(q, field)
+            # The energy's own rounding would reject the last, tiny Newton steps.
+            slack = ENERGY_ROUNDING * abs(state.energy)
+            if trial.energy <= state.energy + ARMIJO * np.dot(grad, q - state.q) + slack:
+                return trial
+            t *= 0.5
+        return None
+
+    def _result(
+        self, state: _State, converged: bool, iterations: int, residual: float
+    ) -> Equilibrium:
+        kin, frames = self.kin, state.frames
+        primary_q = state.q[kin.primary]
+        limit = kin.limit[kin.primary]
+        on_stop = np.where(np.abs(primary_q) >= limit * (1 - 1e-9), np.sign(primary_q), 0)
+        return Equilibrium(
+            q=state.q.copy(),
+            joint_positions=frames.joint,
+            segment_positions=segment_positions(kin, frames),
+            tip_position=tip_position(kin, frames),
+            tip_rotation=frames.tip_rotation,
+            magnet_positions=frames.magnet,
+            on_stop=on_stop.astype(int),
+            converged=converged,
+            iterations=iterations,
+            kkt_residual=residual,
+            energy=state.energy,
+        )
+
+
+def _descent_step(H: np.ndarray, grad: np.ndarray, scale: float) -> np.ndarray:
+    """−H⁻¹g where H is positive definite (one Cholesky), else a step that escapes the saddle.
+
+    On the way to a stable shape the tube passes unstable ones (a magnet pushed against the
+    field, a buckling side-ways); there the load's negative stiffness beats the flexures'.
+    Then the step is Newton's on H shifted to be positive definite plus a move of one stop
+    angle (`scale`) along the most negative curvature direction, downhill — without it the
+    iteration stalls on a saddle, where by symmetry the gradient has no sideways part.
+    """
+    factor, info = dpotrf(H, lower=False, clean=False)
+    if info == 0:
+        return -dpotrs(factor, grad, lower=False)[0]
+    lowest, vector = eigh(H, lower=False, subset_by_index=[0, 0], check_finite=False)
+    shift = 2 * abs(lowest[0]) + 1e-9 * np.abs(np.diag(H)).max()
+    shifted, _ = dpotrf(H + shift * np.eye(len(H)), lower=False, clean=False)
+    v = vector[:, 0] * scale / np.abs(vector[:, 0]).max()
+    return -dpotrs(shifted, grad, lower=False)[0] - np.copysign(1.0, v @ grad) * v
+
+
+def _distal_sum(x: np.ndarray) -> np.ndarray:
+    """Row j = Σ_{i ≥ j} x_i: link i + 1 lies beyond joint j exactly when i ≥ j."""
+    return np.cumsum(x[::-1], axis=0)[::-1]
+
+
+def _evaluate_field(field: Field, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    B, dBdp = field(points)
+    B = np.asarray(B, dtype=float)
+    dBdp = np.asarray(dBdp, dtype=float)
+    n = len(points)
+    if B.shape != (n, 3) or dBdp.shape != (n, 3, 3):
+        raise TwinError(
+            f"field returned B {B.shape} and dBdp {dBdp.shape} for {n} points; "
+            f"expected ({n}, 3) and ({n}, 3, 3)"
+        )
+    if not (np.isfinite(B).all() and np.isfinite(dBdp).all()):
+        raise TwinError(f"field returned a non-finite value at the magnets {points.tolist()}")
+    return B, dBdp

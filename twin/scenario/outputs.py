@@ -1,0 +1,136 @@
+"""What a run writes: metrics.json, timeseries.csv, plots (Fig. 5 style) and report.md."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure  # no pyplot: no global state, safe off the main thread
+
+from twin.loop import Sample
+from twin.scenario.metrics import MM, analysed, errors
+from twin.scenario.schema import Scenario
+
+COLUMNS = [
+    "t_s",
+    *(f"I{k}_A" for k in (1, 2, 3)),
+    *(f"B_wanted_{a}_mT" for a in "xyz"),
+    *(f"B_tip_{a}_mT" for a in "xyz"),
+    *(f"plant_tip_{a}_mm" for a in "xyz"),
+    *(f"model_tip_{a}_mm" for a in "xyz"),
+    "shape_error_mm",
+    "stop_ratio",
+    "saturated",
+]
+
+
+def write_timeseries(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+    _, shape = errors(samples, scenario) if samples else (None, [])
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(COLUMNS)
+    for s, dd in zip(samples, shape, strict=True):
+        writer.writerow(
+            [
+                f"{s.truth.time:.4f}",
+                *(f"{v:.6g}" for v in s.command.currents),
+                *(f"{v * MM:.6g}" for v in s.command.field),
+                *(f"{v * MM:.6g}" for v in s.truth.field_at_tip),
+                *(f"{v * MM:.6g}" for v in s.truth.tip_position),
+                *(f"{v * MM:.6g}" for v in s.estimate.tip_position),
+                f"{dd * MM:.6g}",
+                f"{s.truth.stop_ratio:.5f}",
+                int(s.command.saturated),
+            ]
+        )
+    path.write_text(buffer.getvalue())
+
+
+def plot_tip(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+    """Tip x, y, z of plant and model over time, and Δd (the paper's Fig. 5)."""
+    kept = analysed(samples, scenario)
+    t = np.array([s.truth.time for s in kept])
+    plant = np.array([s.truth.tip_position for s in kept]) * MM
+    model = np.array([s.estimate.tip_position for s in kept]) * MM
+    _, shape = errors(kept, scenario)
+    fig = Figure(figsize=(7, 8))
+    axes = fig.subplots(4, 1, sharex=True)
+    for k, axis in enumerate("xyz"):
+        axes[k].plot(t, plant[:, k], label="plant (MuJoCo)")
+        axes[k].plot(t, model[:, k], "--", label="quasi-static model")
+        axes[k].set_ylabel(f"tip {axis} (mm)")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[3].plot(t, shape * MM, color="k")
+    axes[3].set_ylabel("Δd (mm)")
+    axes[3].set_xlabel("time (s)")
+    fig.suptitle(scenario.name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def plot_shape(path: Path, samples: list[Sample]) -> None:
+    """3D snapshots of plant and model shapes at a few instants."""
+    fig = Figure(figsize=(6, 6))
+    ax = fig.add_subplot(projection="3d")
+    picks = np.linspace(0, len(samples) - 1, 5).astype(int)
+    for n, i in enumerate(picks):
+        s = samples[i]
+        for shape, style, who in (
+            (s.truth.segment_positions, "-", "plant"),
+            (s.estimate.segment_positions, "--", "model"),
+        ):
+            xyz = shape * MM
+            ax.plot(*xyz.T, style, color=f"C{n}", label=f"{who} t={s.truth.time:.1f}s")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def write_report(
+    path: Path, metrics: dict[str, Any], scenario: Scenario, failures: list[str]
+) -> None:
+    tip, shape, health = metrics["tip_error_mm"], metrics["shape_error_mm"], metrics["health"]
+    paper = scenario.paper
+    lines = [
+        f"# {scenario.name}",
+        "",
+        scenario.description,
+        "",
+        f"{scenario.manipulator}, {scenario.fidelity}, {scenario.configuration}, "
+        f"{scenario.magnets} magnets, {scenario.duration_s:g} s, control at "
+        f"{scenario.rates.control_hz:g} Hz.",
+        "",
+        "| error, plant vs model (mm) | Δx | Δy | Δz | Δd |",
+        "|---|---|---|---|---|",
+        "| twin, mean (std) | "
+        + " | ".join(f"{tip[a]['mean']:.3f} ({tip[a]['std']:.3f})" for a in "xyz")
+        + f" | {shape['mean']:.3f} ({shape['std']:.3f}) |",
+    ]
+    if paper:
+        lines.append(
+            "| paper (Table II, model vs vision) | "
+            + " | ".join(f"{paper.get(k, float('nan')):g}" for k in ("dx", "dy", "dz", "dd"))
+            + " |"
+        )
+    lines += [
+        "",
+        f"Real-time factor {metrics['real_time_factor']:.1f}. Health: "
+        + ", ".join(f"{k} {v}" for k, v in health.items()),
+        "",
+        "Tolerances: " + ("; ".join(failures) if failures else "all met (or none declared)"),
+        "",
+    ]
+    if scenario.outputs.plots:
+        lines += ["![tip](tip.png)", "", "![shape](shape.png)", ""]
+    path.write_text("\n".join(lines))
+
+
+def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
+    path.write_text(json.dumps(metrics, indent=2) + "\n")

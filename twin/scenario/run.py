@@ -1,0 +1,64 @@
+"""Run scenarios headless and write their outputs atomically (a failed run leaves nothing)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from twin import atomic
+from twin.loop import SimLoop
+from twin.scenario.build import build_loop
+from twin.scenario.metrics import compute_metrics, tolerance_failures
+from twin.scenario.outputs import (
+    plot_shape,
+    plot_tip,
+    write_metrics,
+    write_report,
+    write_timeseries,
+)
+from twin.scenario.schema import Scenario, load_scenario
+
+
+@dataclass
+class Prepared:
+    path: Path
+    scenario: Scenario
+    loop: SimLoop
+
+
+@dataclass(frozen=True)
+class Result:
+    scenario: Scenario
+    metrics: dict[str, Any]
+    failures: list[str]
+    folder: Path
+
+
+def prepare(path: Path) -> Prepared:
+    """Load, validate and build: every error a scenario can have is raised here, before any run."""
+    scenario = load_scenario(path)
+    return Prepared(path, scenario, build_loop(scenario))
+
+
+def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
+    s = p.scenario
+    with atomic.directory(out / s.name) as folder:
+        if progress:
+            ticks = round(s.duration_s * s.rates.control_hz)
+            with typer.progressbar(length=ticks, label=s.name, file=None) as bar:
+                p.loop.run(s.duration_s, on_sample=lambda _: bar.update(1))
+        else:
+            p.loop.run(s.duration_s)
+        metrics = compute_metrics(p.loop.samples, p.loop.health, s)
+        failures = tolerance_failures(metrics, s)
+        metrics["tolerance_failures"] = failures
+        write_metrics(folder / "metrics.json", metrics)
+        write_timeseries(folder / "timeseries.csv", p.loop.samples, s)
+        if s.outputs.plots:
+            plot_tip(folder / "tip.png", p.loop.samples, s)
+            plot_shape(folder / "shape.png", p.loop.samples)
+        write_report(folder / "report.md", metrics, s, failures)
+    return Result(s, metrics, failures, out / s.name)

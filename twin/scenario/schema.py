@@ -1,0 +1,116 @@
+"""The scenario file format (TOML). Unknown keys and wrong types are rejected on load.
+
+Units are in the key names (mm, mT, deg, s, Hz, A) because people write these files; the
+builder converts them to SI.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from twin.errors import TwinError, validation_message
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Scale = Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Trajectory(_Strict):
+    """Open loop: a tip trajectory in the plane across the tube's base axis, traced by
+    pointing a field of constant magnitude B_max along the wanted tip direction."""
+
+    kind: Literal["trajectory"]
+    shape: Literal["square", "line"]
+    slope: float = 0.0  # lines only: z = slope·y in the base frame's (y, z); inf is vertical
+    B_max_mT: Positive
+    amplitude_mm: Positive
+    period_s: Positive
+    settle_s: Annotated[float, Field(ge=0)] = 3.0  # hold the first point before tracing
+
+
+class Schedule(_Strict):
+    """Open loop: an explicit schedule, linearly interpolated; rows are [t_s, x, y, z]."""
+
+    kind: Literal["field", "currents"]  # field rows in mT at the tip, current rows in A
+    points: Annotated[
+        list[Annotated[list[float], Field(min_length=4, max_length=4)]], Field(min_length=1)
+    ]
+
+    @model_validator(mode="after")
+    def _times_increase(self) -> Schedule:
+        times = [row[0] for row in self.points]
+        if any(not math.isfinite(v) for row in self.points for v in row):
+            raise ValueError("schedule points must be finite numbers")
+        if times != sorted(times) or times[0] < 0:
+            raise ValueError("schedule times must start at ≥ 0 and increase")
+        return self
+
+
+class Rates(_Strict):
+    control_hz: Positive = 20.0
+
+
+class Mismatch(_Strict):
+    """Plant/model mismatch (all off by default): the plant is built with these, the model
+    keeps the nominal design — the paper's errors come from such differences."""
+
+    stiffness_scale: Scale = 1.0
+    moment_scale: Scale = 1.0
+    mass_scale: Scale = 1.0
+    base_tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+    plant_field: Literal["fitted", "truth"] = "fitted"  # truth: Biot–Savart in the plant
+    measurement_noise_mm: Annotated[float, Field(ge=0, le=10)] = 0.0
+    seed: int = 0
+
+
+class Tolerances(_Strict):
+    """Pass/fail limits on the run's metrics; a run that exceeds one exits non-zero."""
+
+    tip_error_mm: Positive | None = None  # max over x, y, z of the mean tip error
+    shape_error_mm: Positive | None = None  # mean Δd
+    saturated_fraction: Annotated[float, Field(ge=0, le=1)] | None = None
+    past_stop_fraction: Annotated[float, Field(ge=0, le=1)] | None = None
+
+
+class Outputs(_Strict):
+    plots: bool = True
+
+
+class Scenario(_Strict):
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    manipulator: str = "long"  # a shipped design name or a design file
+    fidelity: Literal["spherical", "planar"] = "spherical"
+    configuration: Literal["vertical", "horizontal", "horizontal45"]
+    magnets: Annotated[int, Field(ge=1, le=10)]
+    duration_s: Positive
+    control: Trajectory | Schedule = Field(discriminator="kind")
+    rates: Rates = Rates()
+    mismatch: Mismatch = Mismatch()
+    tolerances: Tolerances = Tolerances()
+    outputs: Outputs = Outputs()
+    paper: dict[str, float] = Field(default_factory=dict)  # the paper's figures, for reports
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise TwinError(f"scenario file {path} does not exist — check the path") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise TwinError(f"scenario file {path} cannot be read: {error}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise TwinError(f"scenario file {path} is not valid TOML: {error}") from None
+    try:
+        return Scenario.model_validate(raw)
+    except ValidationError as error:
+        raise TwinError(validation_message(error, path)) from None
