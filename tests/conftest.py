@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import mujoco
 import pytest
@@ -18,3 +21,17 @@ def mujoco_warnings() -> Iterator[list[str]]:
         yield collected
     finally:
         mujoco.set_mju_user_warning(previous)
+
+
+@pytest.fixture(scope="session")
+def all_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Every shipped scenario run once headless through the CLI (`twin run --all`)."""
+    out = tmp_path_factory.mktemp("all_runs")
+    result = subprocess.run(
+        [sys.executable, "-m", "twin.cli", "run", "--all", "--out", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
+    assert result.returncode == 0, result.stderr
+    return out

@@ -143,6 +143,25 @@ def test_warm_start_reuses_the_previous_solution() -> None:
     assert model.solve(f).iterations == cold.iterations
 
 
+@pytest.mark.parametrize("configuration", ["vertical", "horizontal"])
+def test_warm_and_cold_solves_reach_the_same_shape(configuration) -> None:
+    """Along a slowly turning field, warm solves (which reuse the previous factorisation for
+    their first step) land where a cold solve from the straight tube does."""
+    warm = QuasiStaticModel(CHAIN, "spherical", configuration)
+    cold = QuasiStaticModel(CHAIN, "spherical", configuration)
+    rotation = warm.kin.base_rotation
+    warm_iterations = cold_iterations = 0
+    for angle in np.radians(np.arange(20.0, 60.0, 2.0)):
+        f = uniform_field(rotation @ (0.02 * np.array([np.cos(angle), 0.3, np.sin(angle)])))
+        cold.reset()
+        expected, result = cold.solve(f), warm.solve(f)
+        assert result.converged
+        np.testing.assert_allclose(result.q, expected.q, atol=1e-9)
+        warm_iterations += result.iterations
+        cold_iterations += expected.iterations
+    assert warm_iterations < cold_iterations
+
+
 def test_a_solve_out_of_iterations_says_so() -> None:
     model = QuasiStaticModel(CHAIN, "spherical", "horizontal", max_iterations=1)
     result = model.solve(uniform_field(np.array([0.0, 0.0, 0.025])))

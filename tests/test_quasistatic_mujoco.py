@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from twin.design import load_design
+from twin.field import load_calibration
 from twin.model.chain import FIDELITIES, build_chain
 from twin.model.mjcf import ModelOptions, build_spec
 from twin.quasistatic import Field, QuasiStaticModel, linear_field, uniform_field
@@ -83,24 +84,50 @@ class _Plant:
         return segments, d.site_xpos[self.tip].copy(), speed
 
 
+def _compare(plant: _Plant, model: QuasiStaticModel, field: Field) -> tuple[float, float, int]:
+    """Δd and tip error (m) between the settled plant and a cold solve, and stops hit."""
+    model.reset()
+    result = model.solve(field)
+    assert result.converged
+    segments, tip, speed = plant.settle(field)
+    assert speed <= AT_REST, f"MuJoCo not at rest after {MAX_STEPS} steps"
+    shape = float(np.linalg.norm(segments - result.segment_positions, axis=1).mean())
+    return (
+        shape,
+        float(np.linalg.norm(tip - result.tip_position)),
+        int(np.abs(result.on_stop).sum()),
+    )
+
+
 @pytest.mark.parametrize("fidelity", FIDELITIES)
 def test_model_agrees_with_mujoco_over_a_field_grid(fidelity) -> None:
-    worst_shape = worst_tip = 0.0
-    stops = []
+    errors = []
     for seed, configuration in enumerate(("vertical", "horizontal")):
         plant = _Plant(fidelity, configuration)
         model = QuasiStaticModel(CHAIN, fidelity, configuration)
-        for field in _fields(model.kin.base_rotation, seed):
-            model.reset()
-            result = model.solve(field)
-            assert result.converged
-            segments, tip, speed = plant.settle(field)
-            assert speed <= AT_REST, f"MuJoCo not at rest after {MAX_STEPS} steps"
-            shape = float(np.linalg.norm(segments - result.segment_positions, axis=1).mean())
-            worst_shape = max(worst_shape, shape)
-            worst_tip = max(worst_tip, float(np.linalg.norm(tip - result.tip_position)))
-            stops.append(int(np.abs(result.on_stop).sum()))
-    print(f"{fidelity}: worst Δd {worst_shape * 1e3:.4f} mm, worst tip {worst_tip * 1e3:.4f} mm")
-    assert worst_shape <= SHAPE_TOLERANCE and worst_tip <= TIP_TOLERANCE
+        errors += [_compare(plant, model, f) for f in _fields(model.kin.base_rotation, seed)]
+    shape, tip, stops = (np.array(e) for e in zip(*errors, strict=True))
+    print(f"{fidelity}: worst Δd {shape.max() * 1e3:.4f} mm, worst tip {tip.max() * 1e3:.4f} mm")
+    assert shape.max() <= SHAPE_TOLERANCE and tip.max() <= TIP_TOLERANCE
     # The grid covers free tubes and tubes pinned on most of their stops.
-    assert min(stops) == 0 and max(stops) >= 35
+    assert stops.min() == 0 and stops.max() >= 35
+
+
+def test_model_agrees_with_mujoco_in_the_fitted_coil_field() -> None:
+    """The PaCMag field model: gradients that vary over the magnets (the solver's Hessian
+    leaves out ∂²B/∂p², so this checks it still converges to the plant's equilibrium)."""
+    coil_field = load_calibration()
+    rng = np.random.default_rng(7)
+    for configuration in ("vertical", "horizontal"):
+        plant = _Plant("spherical", configuration)
+        model = QuasiStaticModel(CHAIN, "spherical", configuration)
+        for _ in range(3):
+            currents = rng.uniform(-1, 1, 3)
+            unit = np.linalg.norm(coil_field.field_and_gradient(np.zeros((1, 3)), currents)[0])
+            currents *= rng.uniform(5e-3, 40e-3) / unit  # 5–40 mT at the workspace centre
+
+            def field(points: np.ndarray, currents=currents) -> tuple[np.ndarray, np.ndarray]:
+                return coil_field.field_and_gradient(points, currents)
+
+            shape, tip, _ = _compare(plant, model, field)
+            assert shape <= SHAPE_TOLERANCE and tip <= TIP_TOLERANCE

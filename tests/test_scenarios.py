@@ -67,16 +67,15 @@ def test_headline_scenario_end_to_end(tmp_path: Path) -> None:
     assert max(lateral) - min(lateral) > 8
 
 
-def test_all_scenarios_write_table_two(tmp_path: Path) -> None:
-    out = twin("run", "--all", "--out", str(tmp_path), "--no-progress")
-    assert out.returncode == 0, out.stderr
-    table = (tmp_path / "table2.md").read_text()
+def test_all_scenarios_write_table_two(all_runs: Path) -> None:
+    table = (all_runs / "table2.md").read_text()
     scenarios = sorted(SCENARIOS.glob("*.toml"))
-    assert len(scenarios) >= 11
+    assert len(scenarios) >= 15
     for path in scenarios:
         assert f"| {path.stem} |" in table
-        metrics = json.loads((tmp_path / path.stem / "metrics.json").read_text())
+        metrics = json.loads((all_runs / path.stem / "metrics.json").read_text())
         assert metrics["health"]["ok"], (path.stem, metrics["health"])
+        assert not metrics["tolerance_failures"]
     assert "TROUBLE" not in table
 
 

@@ -75,6 +75,22 @@ def run(
         raise typer.Exit(1)
 
 
+@app.command()
+def view(
+    scenario: Annotated[
+        Path | None, typer.Argument(help="A scenario file, ready to play; free steering without.")
+    ] = None,
+    port: Annotated[int, typer.Option(help="Port; the next free one if it is taken.")] = 8080,
+    host: Annotated[
+        str, typer.Option(help="Address to bind; 0.0.0.0 makes it reachable from the network.")
+    ] = "127.0.0.1",
+) -> None:
+    """Serve the interactive browser viewer: the same sim loop, steered live (Ctrl-C stops)."""
+    from twin.viewer.app import serve
+
+    serve(scenario, host, port)
+
+
 def main() -> None:
     try:
         app()

@@ -32,6 +32,19 @@ class Estimate:
     magnet_positions: np.ndarray
     converged: bool = True  # False when a model solve or filter did not converge
     sources: Mapping[str, Estimate] = field(default_factory=dict)
+    dropped: tuple[str, ...] = ()  # sensors whose sample was missing this tick
+
+    @property
+    def finite(self) -> bool:
+        return bool(np.isfinite(self.tip_position).all() and np.isfinite(self.tip_rotation).all())
+
+
+@dataclass(frozen=True)
+class Target:
+    """What a tracking controller wants now: a tip position and the tip angles for it."""
+
+    position: np.ndarray  # (3,) m
+    angles: np.ndarray  # (2,) θ_y, θ_z in the base frame, rad
 
 
 @dataclass(frozen=True)
@@ -39,11 +52,14 @@ class Command:
     currents: np.ndarray  # (3,) A, what the amplifiers are asked for
     field: np.ndarray  # (3,) T, the field the controller wanted at the tip
     saturated: bool  # the coils could not make it: `currents` were scaled down
+    target: Target | None = None
 
 
 class Sensor(Protocol):
     name: str
     rate_hz: float
+
+    def reset(self) -> None: ...
 
     def measure(self, truth: PlantState) -> object: ...
 
@@ -64,9 +80,11 @@ class Controller(Protocol):
 
 @dataclass(frozen=True)
 class Sample:
-    """One control tick as recorded: the truth, the estimate and the command that followed."""
+    """One control tick as recorded: the truth, the sensors' latest samples, the estimate and
+    the command that followed."""
 
     truth: PlantState
+    measurements: Mapping[str, object]
     estimate: Estimate
     command: Command
 
@@ -78,6 +96,9 @@ class Health:
     ticks: int = 0
     saturated_ticks: int = 0
     unconverged_ticks: int = 0
+    diverged_ticks: int = 0
+    dropped_ticks: dict[str, int] = field(default_factory=dict)
+    stopped: str = ""  # why the run ended early, if it did
     on_stop_ticks: int = 0
     past_stop_ticks: int = 0
     worst_stop_ratio: float = 0.0
@@ -89,8 +110,13 @@ class Health:
     def as_dict(self) -> dict[str, object]:
         ticks = max(self.ticks, 1)
         return {
-            "ok": not (self.non_finite or self.mujoco_warnings or self.past_stop_ticks),
+            "ok": not (
+                self.non_finite or self.mujoco_warnings or self.past_stop_ticks or self.stopped
+            ),
             "non_finite": self.non_finite,
+            "stopped_early": self.stopped,
+            "diverged_fraction": self.diverged_ticks / ticks,
+            "dropout_fraction": {k: v / ticks for k, v in self.dropped_ticks.items()},
             "mujoco_warnings": dict(self.mujoco_warnings),
             "saturated_fraction": self.saturated_ticks / ticks,
             "unconverged_fraction": self.unconverged_ticks / ticks,
@@ -109,11 +135,13 @@ class SimLoop:
         controller: Controller,
         control_hz: float,
         sensors: tuple[Sensor, ...] = (),
+        stop_on_divergence: bool = True,
     ) -> None:
         self.plant = plant
         self.estimator = estimator
         self.controller = controller
         self.sensors = sensors
+        self.stop_on_divergence = stop_on_divergence
         self._control_steps = max(1, round(1.0 / (control_hz * plant.timestep)))
         self._sensor_steps = {
             s.name: max(1, round(1.0 / (s.rate_hz * plant.timestep))) for s in sensors
@@ -128,6 +156,8 @@ class SimLoop:
         self.plant.reset()
         self.estimator.reset()
         self.controller.reset()
+        for sensor in self.sensors:
+            sensor.reset()
         self._step = 0
         self._measurements: dict[str, object] = {}
         self.samples: list[Sample] = []
@@ -142,7 +172,7 @@ class SimLoop:
                 sample = self._tick()
                 if sample is not None and on_sample is not None:
                     on_sample(sample)
-                if self.health.non_finite:
+                if self.health.non_finite or self.health.stopped:
                     return False
             return True
         finally:
@@ -165,20 +195,33 @@ class SimLoop:
         truth = self.plant.state()
         if not self.plant.is_finite():
             self.health.non_finite = True
+            self.health.stopped = "the plant's state became non-finite"
             return None
         estimate = self.estimator.update(truth.time, self._measurements, truth.currents)
+        if not estimate.finite:
+            return self._diverged(truth)
         command = self.controller.update(truth.time, estimate)
         self.plant.set_currents(command.currents)
-        sample = Sample(truth, estimate, command)
+        sample = Sample(truth, dict(self._measurements), estimate, command)
         self.samples.append(sample)
         self._count(sample)
         return sample
+
+    def _diverged(self, truth: PlantState) -> None:
+        """A non-finite estimate: stop, or restart the estimator and hold the currents."""
+        self.health.diverged_ticks += 1
+        if self.stop_on_divergence:
+            self.health.stopped = f"the estimator diverged at t = {truth.time:.3f} s"
+        else:
+            self.estimator.reset()
 
     def _count(self, sample: Sample) -> None:
         h = self.health
         h.ticks += 1
         h.saturated_ticks += sample.command.saturated
         h.unconverged_ticks += not sample.estimate.converged
+        for name in sample.estimate.dropped:
+            h.dropped_ticks[name] = h.dropped_ticks.get(name, 0) + 1
         h.on_stop_ticks += sample.truth.stop_ratio >= ON_STOP
         h.past_stop_ticks += sample.truth.stop_ratio > PAST_STOP
         h.worst_stop_ratio = max(h.worst_stop_ratio, sample.truth.stop_ratio)

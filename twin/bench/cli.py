@@ -31,3 +31,15 @@ def field(as_json: JsonFlag = False) -> None:
 def quasistatic(as_json: JsonFlag = False) -> None:
     """Warm and cold equilibrium solves (126 DoF) against scipy fsolve with an FD Jacobian."""
     _run("quasistatic", as_json)
+
+
+@app.command()
+def viewer(as_json: JsonFlag = False) -> None:
+    """Viewer cost: scene update per frame, and the sim's real-time factor with it vs without."""
+    _run("viewer", as_json)
+
+
+@app.command()
+def loop(as_json: JsonFlag = False) -> None:
+    """Closed-loop real-time factor at 6.5 and 100 Hz; one fusion and one control update."""
+    _run("loop", as_json)

@@ -19,6 +19,14 @@ from twin.loop import Command, Estimate
 
 Path = Callable[[float], np.ndarray]  # time -> lateral offset (2,) in the base frame's (y, z)
 
+RAMP = 1.0  # s: fields are brought up gradually, as a rig would, not stepped onto the tube
+
+
+def ramp(t: float) -> float:
+    """0 → 1 over the first RAMP seconds. A field stepped onto the tube slams its flexures
+    into their stops faster than a timestep can catch (a transient past-stop in the health)."""
+    return min(max(t / RAMP, 0.0), 1.0)
+
 
 def square_path(amplitude: float, period: float) -> Path:
     corners = amplitude * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 1]], dtype=float)
@@ -81,7 +89,8 @@ class TrajectoryProgramme:
         size = float(np.linalg.norm(offset))
         phi = arc_angle(size, self.length)
         side = offset / size if size > 0 else np.zeros(3)
-        return self.B_max * (math.cos(phi) * self.axis + math.sin(phi) * side)
+        direction = math.cos(phi) * self.axis + math.sin(phi) * side
+        return ramp(t) * self.B_max * direction
 
     def update(self, time: float, estimate: Estimate) -> Command:
         wanted = self.wanted_field(time)

@@ -14,6 +14,7 @@ from twin.model.mjcf import ModelOptions, build_spec
 
 ON_STOP = 0.99  # a primary flexure at ≥ 99 % of θ_i^max is on its stop
 PAST_STOP = 1.02  # beyond 102 % it has sailed past it: the model is wrong there
+REST_SETTLE = 0.5  # s with the coils off before time 0
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class Plant:
         options: ModelOptions,
         field: FieldSource,
         moment_scale: float = 1.0,
+        initial_qpos: np.ndarray | None = None,
     ) -> None:
         self.chain = chain
         self.field = field
@@ -62,7 +64,9 @@ class Plant:
         self._primary_qpos = self.model.jnt_qposadr[limited]
         self._limit = chain.flexures[0].limit
         self._field_at_tip = np.zeros(3)
-        mujoco.mj_forward(self.model, self.data)
+        # Start from rest: a tube released straight would fall onto its stops and bounce.
+        self._initial_qpos = self.model.qpos0.copy() if initial_qpos is None else initial_qpos
+        self.reset()
         check_moments(self._moment * self.data.xmat[self._magnets][:, [0, 3, 6]])
 
     @property
@@ -85,8 +89,20 @@ class Plant:
         mujoco.mj_step2(self.model, self.data)
 
     def reset(self) -> None:
+        """Put the tube at rest with the coils off, at time 0.
+
+        The initial pose (the quasi-static rest shape, if given) has its flexures exactly on
+        their stops, where MuJoCo's limit rows are not yet active; a short settle lets them
+        engage, so the run does not begin with a one-step fall past the stops."""
         mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = self._initial_qpos
         self.currents = np.zeros(3)
+        for _ in range(round(REST_SETTLE / self.timestep)):
+            self.step()
+        self.data.qvel[:] = 0
+        self.data.time = 0.0
+        for warning in self.data.warning:
+            warning.number = 0
         mujoco.mj_forward(self.model, self.data)
 
     def state(self) -> PlantState:

@@ -121,6 +121,8 @@ class QuasiStaticModel:
         self._stop_scale = float(kin.limit[kin.primary].min())
         self._diagonal = np.diag_indices(kin.n_dof)
         self._warm = np.zeros(kin.n_dof)
+        # (free set, upper Cholesky factor of its Hessian) from the last Newton step.
+        self._factor: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def n_dof(self) -> int:
@@ -129,6 +131,7 @@ class QuasiStaticModel:
     def reset(self) -> None:
         """Forget the warm start: the next solve starts from the straight tube."""
         self._warm = np.zeros(self.n_dof)
+        self._factor = None
 
     # --- energy and its derivatives -------------------------------------------------------
 
@@ -226,16 +229,18 @@ class QuasiStaticModel:
         start = self._warm if q0 is None else np.asarray(q0, dtype=float)
         if start.shape != (kin.n_dof,):
             raise TwinError(f"q0 has shape {start.shape}; this model has {kin.n_dof} coordinates")
+        if q0 is not None:
+            self._factor = None  # the stored Hessian belongs to the previous solution
         state = self._state(np.clip(start, -self._bound, self._bound), field)
         converged = False
         iterations = 0
         while True:
-            grad, S_F, S_PF, torque = self._gradient(state)
+            grad, *distal = self._gradient(state)
             residual = self._kkt_residual(state.q, grad)
             converged = residual <= self.tolerance
             if converged or iterations == self.max_iterations:
                 break
-            step = self._newton_step(state, grad, self._hessian(state, S_F, S_PF, torque), residual)
+            step = self._newton_step(state, grad, distal, residual, iterations)
             accepted = self._line_search(state, grad, step, field)
             if accepted is None:  # no descent left along the step: report, do not hide
                 break
@@ -251,12 +256,23 @@ class QuasiStaticModel:
         return float(np.max(np.abs(q - projected)))
 
     def _newton_step(
-        self, state: _State, grad: np.ndarray, H: np.ndarray, residual: float
+        self,
+        state: _State,
+        grad: np.ndarray,
+        distal: list[np.ndarray],
+        residual: float,
+        iteration: int,
     ) -> np.ndarray:
         """Newton step on the free coordinates; those at a stop and pushed into it stay there.
 
         "At a stop" is within min(residual, 1e-3·limit) of it (Bertsekas' ε-active set), so
         a coordinate creeping towards its stop is fixed before it zigzags.
+
+        The first step of a warm start reuses the Cholesky factor of the previous solve's
+        last step when the same coordinates are free: between control steps the field, and
+        so the Hessian, changes little, and a stale positive definite Hessian still gives a
+        descent step. That saves one Hessian and one factorisation per warm solve, and the
+        next, fresh, Newton step restores the quadratic convergence.
         """
         q = state.q
         near = self._bound - np.abs(q) <= min(residual, 1e-3 * self._stop_scale)
@@ -264,10 +280,19 @@ class QuasiStaticModel:
         # The fixed ones take the elastic-scaled gradient step, which the projection turns
         # into "go onto the stop" (Bertsekas' diagonal block for the ε-active set).
         step = -grad / self.kin.stiffness
-        if free.all():
-            step[:] = _descent_step(H, grad, self._stop_scale)
+        stored = self._factor
+        if iteration == 0 and stored is not None and np.array_equal(stored[0], free):
+            step[free] = -dpotrs(stored[1], grad[free], lower=False)[0]
+            return step
+        H = self._hessian(state, *distal)
+        H_free = H if free.all() else H[free][:, free]
+        factor, info = dpotrf(H_free, lower=False, clean=False)
+        if info == 0:
+            self._factor = (free, factor)
+            step[free] = -dpotrs(factor, grad[free], lower=False)[0]
         else:
-            step[free] = _descent_step(H[free][:, free], grad[free], self._stop_scale)
+            self._factor = None
+            step[free] = _escape_step(H_free, grad[free], self._stop_scale)
         return step
 
     def _line_search(
@@ -307,18 +332,15 @@ class QuasiStaticModel:
         )
 
 
-def _descent_step(H: np.ndarray, grad: np.ndarray, scale: float) -> np.ndarray:
-    """−H⁻¹g where H is positive definite (one Cholesky), else a step that escapes the saddle.
+def _escape_step(H: np.ndarray, grad: np.ndarray, scale: float) -> np.ndarray:
+    """A descent step where H is indefinite: the tube is in an unstable pose.
 
     On the way to a stable shape the tube passes unstable ones (a magnet pushed against the
     field, a buckling side-ways); there the load's negative stiffness beats the flexures'.
-    Then the step is Newton's on H shifted to be positive definite plus a move of one stop
-    angle (`scale`) along the most negative curvature direction, downhill — without it the
+    The step is Newton's on H shifted to be positive definite plus a move of one stop angle
+    (`scale`) along the most negative curvature direction, downhill — without it the
     iteration stalls on a saddle, where by symmetry the gradient has no sideways part.
     """
-    factor, info = dpotrf(H, lower=False, clean=False)
-    if info == 0:
-        return -dpotrs(factor, grad, lower=False)[0]
     lowest, vector = eigh(H, lower=False, subset_by_index=[0, 0], check_finite=False)
     shift = 2 * abs(lowest[0]) + 1e-9 * np.abs(np.diag(H)).max()
     shifted, _ = dpotrf(H + shift * np.eye(len(H)), lower=False, clean=False)

@@ -11,17 +11,67 @@ from typing import Any
 
 import numpy as np
 
-from twin.loop import Health, Sample
+from twin.estimator.angles import tip_angles
+from twin.loop import Estimate, Health, Sample
 from twin.model.mjcf import mount_rotation
-from twin.scenario.schema import Scenario, Trajectory
+from twin.scenario.schema import Scenario
 
 MM = 1e3
 
 
 def analysed(samples: list[Sample], scenario: Scenario) -> list[Sample]:
     """The samples the metrics cover: a trajectory's settling hold is left out."""
-    start = scenario.control.settle_s if isinstance(scenario.control, Trajectory) else 0.0
+    start = getattr(scenario.control, "settle_s", 0.0)
     return [s for s in samples if s.truth.time >= start]
+
+
+def model_of(sample: Sample) -> Estimate:
+    """The quasi-static model's own estimate (in closed loop the estimate is the fusion)."""
+    return sample.estimate.sources.get("model", sample.estimate)
+
+
+def _stats(values: np.ndarray, scale: float) -> dict[str, float]:
+    if len(values) == 0:
+        return {"mean": float("nan"), "std": float("nan")}
+    return {"mean": float(values.mean() * scale), "std": float(values.std() * scale)}
+
+
+def closed_loop_metrics(samples: list[Sample], scenario: Scenario) -> dict[str, Any]:
+    """Tracking errors against the target, and each estimate's error against the truth."""
+    rotation = mount_rotation(scenario.configuration)
+    truth = np.array([s.truth.tip_position for s in samples])
+    wanted = np.array([s.command.target.position for s in samples])
+    fused = np.array([s.estimate.tip_position for s in samples])
+    seen = [s.measurements.get("vision") for s in samples]
+    vision = np.array([v.tip_position for v in seen if v is not None])
+    wanted_seen = wanted[[v is not None for v in seen]]
+    angle_wanted = np.array([s.command.target.angles for s in samples])
+    angle_fused = np.array([tip_angles(s.estimate.tip_rotation, rotation) for s in samples])
+    angle_truth = np.array([tip_angles(s.truth.tip_rotation, rotation) for s in samples])
+    with_fbg = [s for s in samples if "fbg" in s.estimate.sources]
+    fbg = np.array([s.estimate.sources["fbg"].tip_position for s in with_fbg]).reshape(-1, 3)
+    truth_fbg = np.array([s.truth.tip_position for s in with_fbg]).reshape(-1, 3)
+    model = np.array([model_of(s).tip_position for s in samples])
+
+    def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(a - b, axis=1)
+
+    return {
+        "tracking_error_mm": {
+            "desired_vs_estimate": _stats(distance(wanted, fused), MM),
+            "desired_vs_truth": _stats(distance(wanted, truth), MM),
+            "desired_vs_vision": _stats(distance(wanted_seen, vision), MM),
+        },
+        "tracking_error_deg": {
+            "desired_vs_estimate": _stats(distance(angle_wanted, angle_fused), 180 / np.pi),
+            "desired_vs_truth": _stats(distance(angle_wanted, angle_truth), 180 / np.pi),
+        },
+        "estimate_error_mm": {
+            "model": _stats(distance(model, truth), MM),
+            "fbg": _stats(distance(fbg, truth_fbg), MM),
+            "fusion": _stats(distance(fused, truth), MM),
+        },
+    }
 
 
 def errors(samples: list[Sample], scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -32,8 +82,8 @@ def errors(samples: list[Sample], scenario: Scenario) -> tuple[np.ndarray, np.nd
     seg_plant = np.array([s.truth.segment_positions for s in samples])
     tip_plant = tip_plant + rng.normal(0, noise, tip_plant.shape)
     seg_plant = seg_plant + rng.normal(0, noise, seg_plant.shape)
-    tip_model = np.array([s.estimate.tip_position for s in samples])
-    seg_model = np.array([s.estimate.segment_positions for s in samples])
+    tip_model = np.array([model_of(s).tip_position for s in samples])
+    seg_model = np.array([model_of(s).segment_positions for s in samples])
     tip_error = (tip_plant - tip_model) @ mount_rotation(scenario.configuration)
     return np.abs(tip_error), np.linalg.norm(seg_plant - seg_model, axis=2).mean(1)
 
@@ -45,7 +95,8 @@ def compute_metrics(samples: list[Sample], health: Health, scenario: Scenario) -
     else:
         tip, shape = errors(kept, scenario)
     summary = health.as_dict()
-    return {
+    extra = closed_loop_metrics(kept, scenario) if kept and kept[0].command.target else {}
+    return extra | {
         "scenario": scenario.name,
         "samples": len(kept),
         "tip_error_mm": {
@@ -68,6 +119,19 @@ def tolerance_failures(metrics: dict[str, Any], scenario: Scenario) -> list[str]
         ("saturated_fraction", metrics["health"]["saturated_fraction"], t.saturated_fraction),
         ("past_stop_fraction", metrics["health"]["past_stop_fraction"], t.past_stop_fraction),
     ]
+    if "tracking_error_mm" in metrics:
+        checks += [
+            (
+                "tracking_error_mm",
+                metrics["tracking_error_mm"]["desired_vs_truth"]["mean"],
+                t.tracking_error_mm,
+            ),
+            (
+                "tracking_error_deg",
+                metrics["tracking_error_deg"]["desired_vs_truth"]["mean"],
+                t.tracking_error_deg,
+            ),
+        ]
     return [
         f"{name} = {value:.4g} exceeds its tolerance {limit:g}"
         for name, value, limit in checks

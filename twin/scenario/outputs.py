@@ -11,8 +11,10 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no global state, safe off the main thread
 
+from twin.estimator.angles import tip_angles
 from twin.loop import Sample
-from twin.scenario.metrics import MM, analysed, errors
+from twin.model.mjcf import mount_rotation
+from twin.scenario.metrics import MM, analysed, errors, model_of
 from twin.scenario.schema import Scenario
 
 COLUMNS = [
@@ -113,12 +115,14 @@ def write_report(
         + " | ".join(f"{tip[a]['mean']:.3f} ({tip[a]['std']:.3f})" for a in "xyz")
         + f" | {shape['mean']:.3f} ({shape['std']:.3f}) |",
     ]
-    if paper:
+    if "dx" in paper:
         lines.append(
             "| paper (Table II, model vs vision) | "
             + " | ".join(f"{paper.get(k, float('nan')):g}" for k in ("dx", "dy", "dz", "dd"))
             + " |"
         )
+    if "tracking_error_mm" in metrics:
+        lines += ["", *_closed_loop_rows(metrics, scenario.paper)]
     lines += [
         "",
         f"Real-time factor {metrics['real_time_factor']:.1f}. Health: "
@@ -129,8 +133,101 @@ def write_report(
     ]
     if scenario.outputs.plots:
         lines += ["![tip](tip.png)", "", "![shape](shape.png)", ""]
+        if "tracking_error_mm" in metrics:
+            lines += ["![closed loop](closed_loop.png)", ""]
     path.write_text("\n".join(lines))
+
+
+def _closed_loop_rows(metrics: dict[str, Any], paper: dict[str, float]) -> list[str]:
+    """The closed-loop figures beside the paper's (IV-B-4 and the open-loop calibration)."""
+    track, deg, est = (
+        metrics["tracking_error_mm"],
+        metrics["tracking_error_deg"],
+        metrics["estimate_error_mm"],
+    )
+    rows = [
+        ("desired vs fused estimate (mm)", track["desired_vs_estimate"], "desired_vs_fused_mm"),
+        ("desired vs vision (mm)", track["desired_vs_vision"], "desired_vs_vision_mm"),
+        ("desired vs truth (mm)", track["desired_vs_truth"], ""),
+        ("desired vs fused estimate (°)", deg["desired_vs_estimate"], "desired_vs_fused_deg"),
+        ("desired vs truth (°)", deg["desired_vs_truth"], ""),
+        ("model vs truth (mm)", est["model"], "open_loop_model_mm"),
+        ("FBG vs truth (mm)", est["fbg"], "open_loop_fbg_mm"),
+        ("fusion vs truth (mm)", est["fusion"], ""),
+    ]
+    lines = ["| closed loop, mean (std) | twin | paper |", "|---|---|---|"]
+    for label, stats, key in rows:
+        theirs = f"{paper[key]:g}" if key in paper else "—"
+        lines.append(f"| {label} | {stats['mean']:.2f} ({stats['std']:.2f}) | {theirs} |")
+    lines.append("")
+    lines.append(
+        "The paper's model and FBG errors are from its open-loop calibration (IV-B-1) against "
+        "vision; the twin's are against the exact truth during the closed-loop run."
+    )
+    return lines
 
 
 def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
     path.write_text(json.dumps(metrics, indent=2) + "\n")
+
+
+def plot_closed_loop(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+    """The paper's Fig. 8: tip y, z and θ_y, θ_z of desired, model, FBG, fusion and truth,
+    and the magnetic torque on the tip, in the base frame."""
+    rotation = mount_rotation(scenario.configuration)
+    base = samples[0].truth.link_positions[0]
+    t = np.array([s.truth.time for s in samples])
+
+    def lateral(points: np.ndarray) -> np.ndarray:
+        return (points - base) @ rotation[:, 1:] * MM
+
+    series = {
+        "desired": (
+            [s.command.target.position for s in samples],
+            [s.command.target.angles for s in samples],
+        ),
+        "truth": (
+            [s.truth.tip_position for s in samples],
+            [tip_angles(s.truth.tip_rotation, rotation) for s in samples],
+        ),
+        "fusion": (
+            [s.estimate.tip_position for s in samples],
+            [tip_angles(s.estimate.tip_rotation, rotation) for s in samples],
+        ),
+        "model": (
+            [model_of(s).tip_position for s in samples],
+            [tip_angles(model_of(s).tip_rotation, rotation) for s in samples],
+        ),
+    }
+    fbg = [s for s in samples if "fbg" in s.estimate.sources]
+    fig = Figure(figsize=(8, 9))
+    axes = fig.subplots(5, 1, sharex=True)
+    for name, (positions, angles) in series.items():
+        style = "k--" if name == "desired" else "-"
+        yz, th = lateral(np.array(positions)), np.degrees(np.array(angles))
+        for k in range(2):
+            axes[k].plot(t, yz[:, k], style, label=name, lw=1)
+            axes[2 + k].plot(t, th[:, k], style, label=name, lw=1)
+    if fbg:
+        tf = [s.truth.time for s in fbg]
+        yz = lateral(np.array([s.estimate.sources["fbg"].tip_position for s in fbg]))
+        th = np.degrees([tip_angles(s.estimate.sources["fbg"].tip_rotation, rotation) for s in fbg])
+        for k in range(2):
+            axes[k].plot(tf, yz[:, k], ".", ms=1, label="FBG")
+            axes[2 + k].plot(tf, th[:, k], ".", ms=1, label="FBG")
+    dipole = scenario.magnets * 0.012  # A·m², the paper's magnets, for the torque trace
+    torque = (
+        np.array(
+            [np.cross(dipole * s.truth.tip_rotation[:, 0], s.truth.field_at_tip) for s in samples]
+        )
+        @ rotation[:, 1:]
+    )
+    axes[4].plot(t, torque * 1e3, lw=1)
+    axes[4].legend(["τ_y", "τ_z"], fontsize=7)
+    for ax, label in zip(axes, ["y (mm)", "z (mm)", "θ_y (°)", "θ_z (°)", "τ (mN·m)"], strict=True):
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=7, ncol=5, loc="upper right")
+    axes[4].set_xlabel("time (s)")
+    fig.suptitle(f"{scenario.name} (base frame)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)

@@ -13,6 +13,7 @@ from twin.loop import SimLoop
 from twin.scenario.build import build_loop
 from twin.scenario.metrics import compute_metrics, tolerance_failures
 from twin.scenario.outputs import (
+    plot_closed_loop,
     plot_shape,
     plot_tip,
     write_metrics,
@@ -60,5 +61,7 @@ def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
         if s.outputs.plots:
             plot_tip(folder / "tip.png", p.loop.samples, s)
             plot_shape(folder / "shape.png", p.loop.samples)
+            if "tracking_error_mm" in metrics:
+                plot_closed_loop(folder / "closed_loop.png", p.loop.samples, s)
         write_report(folder / "report.md", metrics, s, failures)
     return Result(s, metrics, failures, out / s.name)

@@ -11,7 +11,7 @@ def _cell(mean: float, std: float) -> str:
 
 def table_two(results: list[Result]) -> str:
     lines = [
-        "# Static experiments: the twin beside the paper's Table II",
+        "# The twin beside the paper: static experiments (Table II)",
         "",
         "Twin: plant (MuJoCo) vs quasi-static model. Paper: model vs stereo vision. "
         "Mean (std) in mm.",
@@ -20,7 +20,7 @@ def table_two(results: list[Result]) -> str:
         "| Δx paper | Δy paper | Δz paper | Δd paper | health |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in results:
+    for r in (r for r in results if "tracking_error_mm" not in r.metrics):
         tip, shape = r.metrics["tip_error_mm"], r.metrics["shape_error_mm"]
         paper = r.scenario.paper
         b_max = getattr(r.scenario.control, "B_max_mT", float("nan"))
@@ -34,4 +34,31 @@ def table_two(results: list[Result]) -> str:
             )
             + f" | {'ok' if r.metrics['health']['ok'] else 'TROUBLE'} |"
         )
+    closed = [r for r in results if "tracking_error_mm" in r.metrics]
+    if closed:
+        lines += ["", *closed_loop_table(closed)]
     return "\n".join(lines) + "\n"
+
+
+def closed_loop_table(results: list[Result]) -> list[str]:
+    """The closed-loop figures of IV-B-4 beside the twin's (means)."""
+    lines = [
+        "## Closed loop: the twin beside the paper (IV-B-4)",
+        "",
+        "| scenario | desired vs fused (mm) twin / paper | desired vs vision (mm) twin / paper "
+        "| desired vs fused (°) twin / paper | estimate error model / FBG / fusion (mm) | health |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        m, paper = r.metrics, r.scenario.paper
+        track, deg, est = m["tracking_error_mm"], m["tracking_error_deg"], m["estimate_error_mm"]
+        pairs = [
+            (track["desired_vs_estimate"], "desired_vs_fused_mm"),
+            (track["desired_vs_vision"], "desired_vs_vision_mm"),
+            (deg["desired_vs_estimate"], "desired_vs_fused_deg"),
+        ]
+        cells = [f"{stats['mean']:.2f} / {paper.get(key, '—')}" for stats, key in pairs]
+        sources = " / ".join(f"{est[k]['mean']:.2f}" for k in ("model", "fbg", "fusion"))
+        health = "ok" if m["health"]["ok"] else "TROUBLE"
+        lines.append(f"| {r.scenario.name} | {' | '.join(cells)} | {sources} | {health} |")
+    return lines

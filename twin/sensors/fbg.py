@@ -118,7 +118,11 @@ class FbgSensor:
                 f"FBG stations must lie at least {1e3 * self.gauge / 2:.3f} mm (half a segment) "
                 f"inside the tube's {1e3 * chain.length:g} mm — move fibre.station_arc_mm"
             )
-        self._rng = np.random.default_rng(config.seed)
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the noise sequence, so a reset run repeats itself exactly."""
+        self._rng = np.random.default_rng(self.config.seed)
 
     def twist(self) -> np.ndarray:
         """(K,) roll of the fibre's cores relative to the tube at each station."""

@@ -68,7 +68,11 @@ class StereoVision:
         self._length = chain.length
         self._link_starts = chain.link_starts
         self._arcs = np.linspace(0.0, chain.length, config.points)
-        self._rng = np.random.default_rng(config.seed)
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the noise sequence, so a reset run repeats itself exactly."""
+        self._rng = np.random.default_rng(self.config.seed)
 
     def measure(self, truth: LinkFrames) -> VisionShape:
         centreline, _ = frames_at(truth, self._link_starts, self._arcs)

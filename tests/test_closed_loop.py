@@ -1,0 +1,117 @@
+"""Closed loop (paper IV-B): fusion beats its sources, PI tracks, trouble is reported."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.paths import SCENARIOS
+from twin.scenario.build import build_loop
+from twin.scenario.schema import load_scenario
+
+CLOSED = sorted(SCENARIOS.glob("closed_*.toml"))
+
+
+def test_there_are_rig_like_scenarios_at_both_rates() -> None:
+    rates = {load_scenario(p).rates.control_hz for p in CLOSED}
+    shapes = {load_scenario(p).control.shape for p in CLOSED}
+    assert 6.5 in rates and max(rates) >= 100 and shapes == {"square", "line"}
+
+
+@pytest.mark.parametrize("path", CLOSED, ids=[p.stem for p in CLOSED])
+def test_fusion_beats_both_of_its_sources(all_runs: Path, path: Path) -> None:
+    metrics = json.loads((all_runs / path.stem / "metrics.json").read_text())
+    error = {k: v["mean"] for k, v in metrics["estimate_error_mm"].items()}
+    assert error["fusion"] < error["model"] and error["fusion"] < error["fbg"], error
+    assert (all_runs / path.stem / "closed_loop.png").stat().st_size > 10_000
+
+
+def without_mismatch(path: Path, tmp_path: Path) -> Path:
+    """The shipped scenario with its [mismatch] and [sensors] sections dropped: an exact
+    plant, a 1 pm fibre, and no tolerances."""
+    text = path.read_text()
+    for section in ("mismatch", "sensors", "paper"):
+        text = re.sub(rf"\n\[{section}\][^\[]*", "\n", text)
+    out = tmp_path / path.name
+    out.write_text(text)
+    return out
+
+
+@pytest.mark.parametrize(("shape", "limit_mm"), [("line", 1.0), ("square", 2.0)])
+def test_pi_tracks_at_100_hz_without_mismatch(tmp_path: Path, shape: str, limit_mm: float) -> None:
+    path = without_mismatch(SCENARIOS / f"closed_{shape}_rig_100Hz.toml", tmp_path)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twin.cli",
+            "run",
+            str(path),
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads((tmp_path / path.stem / "metrics.json").read_text())
+    assert metrics["tracking_error_mm"]["desired_vs_truth"]["mean"] <= limit_mm
+    assert metrics["health"]["ok"]
+
+
+def short_closed_loop(tmp_path: Path, extra: str) -> Path:
+    path = without_mismatch(SCENARIOS / "closed_line_rig_100Hz.toml", tmp_path)
+    text = path.read_text().replace("duration_s = 45", "duration_s = 8")
+    path.write_text(text + "\n" + extra)
+    return path
+
+
+def test_a_saturating_request_is_reported_and_the_run_goes_on(tmp_path: Path) -> None:
+    path = short_closed_loop(tmp_path, "")
+    path.write_text(path.read_text().replace("settle_s = 5", "settle_s = 5\nmax_field_mT = 8"))
+    loop = build_loop(load_scenario(path))
+    assert loop.run(8.0)
+    health = loop.health.as_dict()
+    assert health["saturated_fraction"] > 0.2 and not health["stopped_early"]
+    assert any(s.command.saturated for s in loop.samples)
+
+
+def test_a_sensor_dropout_is_reported_and_bridged_by_the_model(tmp_path: Path) -> None:
+    path = short_closed_loop(tmp_path, "[sensors]\nfbg_dropouts_s = [[6, 7]]\n")
+    loop = build_loop(load_scenario(path))
+    assert loop.run(8.0)
+    assert loop.health.as_dict()["dropout_fraction"]["fbg"] == pytest.approx(1 / 8, abs=0.01)
+    during = [s for s in loop.samples if 6 <= s.truth.time < 7]
+    assert all("fbg" not in s.estimate.sources and s.estimate.finite for s in during)
+    error = max(np.linalg.norm(s.estimate.tip_position - s.truth.tip_position) for s in during)
+    assert error < 2e-3  # the model's increments carry the estimate through the gap
+
+
+@pytest.mark.parametrize("on_divergence", ["stop", "continue"])
+def test_a_diverging_filter_stops_or_restarts_as_declared(
+    tmp_path: Path, on_divergence: str
+) -> None:
+    path = short_closed_loop(tmp_path, f'[fusion]\non_divergence = "{on_divergence}"\n')
+    loop = build_loop(load_scenario(path))
+
+    def poison(sample) -> None:
+        if abs(sample.truth.time - 6.0) < 1e-9:
+            loop.estimator.position.filter.P[:] = np.inf  # a non-finite covariance
+
+    finished = loop.run(8.0, on_sample=poison)
+    health = loop.health.as_dict()
+    assert health["diverged_fraction"] > 0
+    if on_divergence == "stop":
+        assert not health["ok"]
+        assert not finished and "diverged at t = 6.0" in health["stopped_early"]
+        assert loop.samples[-1].truth.time == pytest.approx(6.0)
+    else:
+        assert finished and loop.samples[-1].truth.time > 7.9
+        assert all(s.estimate.finite for s in loop.samples)

@@ -1,0 +1,176 @@
+"""Closed-loop scenarios (paper IV-B, Fig. 6): FBG + vision sensors, the fibre calibrated on
+open-loop shapes, model + FBG fused, PI on the tip orientation, currents by the inverse map."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from twin.controller.pi import Gains, OrientationPI
+from twin.controller.programme import FieldSchedule, line_path, square_path
+from twin.controller.targets import plan_targets
+from twin.estimator.angles import tip_axis
+from twin.estimator.fusion import FusionEstimator, Noise
+from twin.estimator.model import ModelEstimator
+from twin.loop import SimLoop
+from twin.model.mjcf import mount_position, mount_rotation
+from twin.quasistatic import QuasiStaticModel
+from twin.scenario.parts import Parts
+from twin.scenario.schema import ClosedLoop, Scenario
+from twin.sensors import (
+    Calibration,
+    FbgConfig,
+    FbgSensor,
+    Fibre,
+    ShapeReconstruction,
+    StereoVision,
+    VisionConfig,
+    calibrate,
+)
+from twin.sensors.dropout import Dropout
+
+CALIBRATION_HOLD = 2.5  # s per open-loop calibration shape: about 4 time constants
+CALIBRATION_TILTS_DEG = (15.0, 30.0)  # field directions from the base axis ...
+CALIBRATION_AZIMUTHS = 6  # ... at this many azimuths each
+CALIBRATION_RATE_HZ = 10.0
+
+
+def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
+    c = scenario.control
+    assert isinstance(c, ClosedLoop)
+    s, f = scenario.sensors, scenario.fusion
+    rotation = mount_rotation(scenario.configuration)
+    base = mount_position(parts.nominal, scenario.configuration)
+    fbg = FbgSensor(
+        parts.plant.chain,
+        Fibre.from_design(parts.design),
+        FbgConfig(
+            rate_hz=s.fbg_rate_hz,
+            noise=s.fbg_noise_pm * 1e-12,
+            twist_offset=math.radians(s.fbg_twist_deg),
+            twist_rate=math.radians(s.fbg_twist_rate_deg_per_mm) * 1e3,
+            curvature_transfer=s.fbg_curvature_transfer,
+            temperature_drift=s.temperature_drift_K_per_s,
+            seed=scenario.mismatch.seed,
+        ),
+    )
+    vision = StereoVision(
+        parts.plant.chain,
+        VisionConfig(
+            rate_hz=s.vision_rate_hz,
+            noise=s.vision_noise_mm * 1e-3,
+            seed=scenario.mismatch.seed + 1,
+        ),
+    )
+    reconstruction = ShapeReconstruction(
+        Fibre.from_design(parts.design), parts.nominal.length, base, rotation
+    )
+
+    def model() -> QuasiStaticModel:
+        return QuasiStaticModel(parts.nominal, scenario.fidelity, scenario.configuration)
+
+    if s.calibrate_fbg:
+        calibration = calibrate_fibre(
+            parts, model(), fbg, vision, reconstruction, c.plan_field_mT * 1e-3
+        )
+        reconstruction = replace(reconstruction, calibration=calibration)
+
+    estimator = FusionEstimator(
+        ModelEstimator(model(), parts.field_map),
+        reconstruction,
+        parts.nominal.segment_arcs(),
+        rotation,
+        Noise(
+            f.position_model_increment_mm * 1e-3,
+            f.position_model_disturbance_mm * 1e-3,
+            f.position_model_mm * 1e-3,
+            f.position_fbg_mm * 1e-3,
+        ),
+        Noise(*(math.radians(v) for v in _angle_noise(scenario))),
+        dt=1.0 / scenario.rates.control_hz,
+    )
+    amplitude = c.amplitude_mm * 1e-3
+    path = (
+        square_path(amplitude, c.period_s)
+        if c.shape == "square"
+        else line_path(amplitude, c.period_s, c.slope)
+    )
+    targets = plan_targets(
+        path,
+        c.period_s,
+        c.settle_s,
+        np.array(c.centre_mm) * 1e-3,
+        model(),
+        base,
+        rotation,
+        c.plan_field_mT * 1e-3,
+    )
+    controller = OrientationPI(
+        targets,
+        Gains(c.kp_Nm_per_rad_s, c.ki_Nm_per_rad_s2),
+        dt=1.0 / scenario.rates.control_hz,
+        dipole=parts.nominal.magnet_count * parts.nominal.dipole_moment,
+        hold_field=c.hold_field_mT * 1e-3,
+        max_field=c.max_field_mT * 1e-3,
+        base_rotation=rotation,
+        field_model=parts.field_map,
+        limits=parts.limits,
+    )
+    windows = [(start, end) for start, end in s.fbg_dropouts_s]
+    sensors = (Dropout(fbg, windows) if windows else fbg, vision)
+    return SimLoop(
+        parts.plant,
+        estimator,
+        controller,
+        scenario.rates.control_hz,
+        sensors,
+        stop_on_divergence=f.on_divergence == "stop",
+    )
+
+
+def _angle_noise(scenario: Scenario) -> tuple[float, float, float, float]:
+    f = scenario.fusion
+    return (
+        f.angle_model_increment_deg,
+        f.angle_model_disturbance_deg,
+        f.angle_model_deg,
+        f.angle_fbg_deg,
+    )
+
+
+def calibrate_fibre(
+    parts: Parts,
+    model: QuasiStaticModel,
+    fbg: FbgSensor,
+    vision: StereoVision,
+    reconstruction: ShapeReconstruction,
+    field: float,
+) -> Calibration:
+    """Register the fibre to vision on open-loop shapes, as the paper did before closing the
+    loop (IV-B-1): the sim loop holds a set of fields, and each settled FBG sample is paired
+    with the vision fit of the same instant."""
+    fields = []
+    for tilt in CALIBRATION_TILTS_DEG:
+        for k in range(CALIBRATION_AZIMUTHS):
+            azimuth = 2 * math.pi * k / CALIBRATION_AZIMUTHS
+            angles = math.radians(tilt) * np.array([math.cos(azimuth), math.sin(azimuth)])
+            fields.append(field * tip_axis(angles, reconstruction.base_rotation))
+    hold = CALIBRATION_HOLD
+    rows = [[t, *b] for k, b in enumerate(fields) for t in (k * hold, (k + 1) * hold - 1e-6)]
+    schedule = FieldSchedule(np.array(rows), parts.field_map, parts.limits)
+    loop = SimLoop(
+        parts.plant,
+        ModelEstimator(model, parts.field_map),
+        schedule,
+        CALIBRATION_RATE_HZ,
+        (fbg, vision),
+    )
+    loop.run(len(fields) * hold)
+    settled = [
+        loop.samples[round((k + 1) * hold * CALIBRATION_RATE_HZ) - 1] for k in range(len(fields))
+    ]
+    return calibrate(
+        reconstruction, [(s.measurements["fbg"], s.measurements["vision"]) for s in settled]
+    )

@@ -1,0 +1,410 @@
+"""The viewer host: the one `SimLoop` in its own thread, the scene redrawn at ~30 Hz by another.
+
+Threads and what they own:
+- the sim thread is the only one that touches the loop: it steps it in short chunks, paced to
+  `speed` × real time (or flat out), and between chunks runs the commands other threads queue
+  (play, pause, step, reset, load, scrub). After each chunk it publishes a `Snapshot`, an
+  immutable view of that moment, by replacing one reference;
+- the scene thread redraws whenever a new snapshot is out, at most 30 times a second, and
+  refreshes the GUI's plots and status twice a second. It only reads snapshots, so physics
+  never waits for drawing, and however fast physics runs the browsers get ~30 frames/s;
+- viser's own threads serve the page and websockets and run the GUI callbacks, which queue
+  commands (or swap the manual controller's wanted field, one atomic reference).
+Browsers come and go without the sim noticing: viser broadcasts to whoever is connected.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import socket
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import typer
+import viser
+
+from twin.errors import TwinError
+from twin.field import load_coils
+from twin.loop import Command, Estimate, Sample
+from twin.model.mjcf import mount_position
+from twin.plant import PlantState
+from twin.scenario.metrics import compute_metrics, model_of
+from twin.scenario.schema import Scenario, load_scenario
+from twin.viewer.scene import TRACE_POINTS, Scene
+from twin.viewer.session import (
+    FREE_CONFIGURATION,
+    FREE_MANIPULATOR,
+    Session,
+    free_steering,
+    from_scenario,
+    shipped_scenarios,
+)
+
+FRAME_HZ = 30.0
+GUI_HZ = 2.0
+SLOW_HZ = 10.0
+RTF_WINDOW_S = 1.0  # the status's real-time factor is measured over the last second
+BEHIND_S = 0.25  # a paced sim this far behind real time stops trying to catch up
+COMMAND_TIMEOUT_S = 30.0
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One consistent moment, published by the sim thread for the scene and GUI threads."""
+
+    generation: int  # bumps with every loaded session: the scene rebuilds the tube
+    session: Session
+    truth: PlantState
+    estimate: Estimate | None  # the quasi-static model's own, at the last control tick
+    command: Command | None
+    samples: list[Sample]  # the run's record; this view covers samples[:count]
+    count: int
+    scrubbed: bool  # showing a recorded sample instead of the live plant
+    running: bool
+    real_time_factor: float
+    health: dict[str, Any]
+    metrics: dict[str, Any] | None  # once a scenario has run to its end
+    stopped: str  # why the loop stopped early (the plant blew up, the estimator diverged)
+
+    @property
+    def time(self) -> float:
+        return self.truth.time
+
+    @property
+    def finished(self) -> bool:
+        return self.metrics is not None
+
+
+class Viewer:
+    def __init__(
+        self,
+        session: Session,
+        scenarios: dict[str, Scenario] | None = None,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        speed: float | None = 1.0,
+        running: bool = True,
+    ) -> None:
+        from twin.viewer.controls import Controls  # it drives this class: import at use
+
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.scene = Scene(self.server, load_coils())
+        self.speed = speed  # × real time; None: as fast as the sim goes
+        # CPU µs of the scene thread per redraw and per GUI refresh, for the bench: thread
+        # time, so waiting for the GIL is not counted as cost (the sim runs meanwhile).
+        self.frame_us: deque[float] = deque(maxlen=1000)
+        self.gui_us: deque[float] = deque(maxlen=1000)
+        self._session = session
+        self._generation = 0
+        self._running = running
+        self._metrics: dict[str, Any] | None = None
+        self._commands: queue.SimpleQueue[tuple[Callable[[], None], Future[None]]] = (
+            queue.SimpleQueue()
+        )
+        self._stop = threading.Event()
+        self._traced: tuple[list[Sample], int] = ([], -1)  # the record and count drawn
+        self._estimate: Estimate | None = None
+        self._slow_at = -math.inf
+        self._trace = np.zeros((1, 3))
+        self._anchor()
+        self._publish()
+        self.controls = Controls(self, scenarios or {})
+        self._threads = [
+            threading.Thread(target=self._simulate, name="twin-sim", daemon=True),
+            threading.Thread(target=self._render, name="twin-scene", daemon=True),
+        ]
+        for thread in self._threads:
+            thread.start()
+
+    @property
+    def url(self) -> str:
+        """The address to open: with the port viser actually bound (it moves on from a
+        taken one)."""
+        host = self.server.get_host()
+        return f"http://{'127.0.0.1' if host == '0.0.0.0' else host}:{self.server.get_port()}"
+
+    @property
+    def snapshot(self) -> Snapshot:
+        return self._snapshot
+
+    @property
+    def session(self) -> Session:
+        return self._session
+
+    def close(self) -> None:
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout=5.0)
+        self.server.stop()
+
+    # Commands: run on the sim thread between chunks; each returns once it is done.
+
+    def play(self) -> None:
+        self._call(self._play)
+
+    def pause(self) -> None:
+        self._call(self._pause)
+
+    def step(self) -> None:
+        """One control period, then paused."""
+        self._call(self._step)
+
+    def reset(self) -> None:
+        self._call(self._reset)
+
+    def load(self, session: Session, running: bool) -> None:
+        self._call(lambda: self._load(session, running))
+
+    def scrub(self, index: int) -> None:
+        """Pause and show recorded sample `index` of the run so far."""
+        self._call(lambda: self._scrub(index))
+
+    def set_speed(self, speed: float | None) -> None:
+        self._call(lambda: self._set_speed(speed))
+
+    def set_field(self, field: np.ndarray) -> None:
+        """The wanted field (T) in free steering; the loop picks it up at its next tick."""
+        if self._session.manual is not None:
+            self._session.manual.wanted = field
+
+    def _call(self, command: Callable[[], None]) -> None:
+        done: Future[None] = Future()
+        self._commands.put((command, done))
+        done.result(timeout=COMMAND_TIMEOUT_S)
+
+    # The sim thread.
+
+    def _simulate(self) -> None:
+        while not self._stop.is_set():
+            if not self._running:
+                self._run_commands(timeout=0.1)
+                continue
+            self._advance()
+            self._run_commands(timeout=self._pace())
+
+    def _run_commands(self, timeout: float) -> None:
+        """Run queued commands, waiting up to `timeout` s for the first one."""
+        try:
+            command, done = (
+                self._commands.get(timeout=timeout)
+                if timeout > 0
+                else (self._commands.get_nowait())
+            )
+        except queue.Empty:
+            return
+        while True:
+            try:
+                command()
+                done.set_result(None)
+            except Exception as error:  # the caller gets it; the sim thread lives on
+                done.set_exception(error)
+            try:
+                command, done = self._commands.get_nowait()
+            except queue.Empty:
+                return
+
+    def _advance(self) -> None:
+        # Chunks are short so commands and snapshots are never far apart: half a frame's
+        # worth of sim time when paced (every frame finds a fresh snapshot), one control
+        # period when flat out.
+        period = self._session.control_period
+        if self.speed is None:
+            self._run_chunk(period)
+        else:
+            self._run_chunk(min(self.speed / (2 * FRAME_HZ), period))
+
+    def _run_chunk(self, duration: float) -> None:
+        s = self._session
+        loop = s.loop
+        if s.manual is None:  # a scenario stops at its end
+            duration = min(duration, s.scenario.duration_s - loop.time)
+        if not loop.run(max(duration, loop.plant.timestep)):
+            self._running = False  # the loop says why in its health
+        elif s.manual is None and loop.time >= s.scenario.duration_s - 1e-9:
+            self._metrics = compute_metrics(loop.samples, loop.health, s.scenario)
+            self._running = False
+        # Flat out, chunks come faster than frames: a snapshot nobody draws is wasted work.
+        if not self._running or time.perf_counter() - self._published >= 1.0 / FRAME_HZ:
+            self._publish()
+
+    def _pace(self) -> float:
+        """Seconds to wait before the next chunk to hold `speed` × real time."""
+        if self.speed is None:
+            return 0.0
+        wall = time.perf_counter()
+        due = self._anchor_wall + (self._session.loop.time - self._anchor_sim) / self.speed
+        if due < wall - BEHIND_S:  # slower than asked: run flat out from here, no catch-up
+            self._anchor()
+        return max(due - wall, 0.0)
+
+    def _anchor(self) -> None:
+        self._anchor_wall = time.perf_counter()
+        self._anchor_sim = self._session.loop.time
+        self._rtf: deque[tuple[float, float]] = deque([(self._anchor_wall, self._anchor_sim)])
+
+    def _play(self) -> None:
+        if self._metrics is None and not self._session.loop.health.stopped:
+            self._running = True
+            self._anchor()
+            self._publish()
+
+    def _pause(self) -> None:
+        self._running = False
+        self._publish()
+
+    def _step(self) -> None:
+        self._running = False
+        if self._metrics is None and not self._session.loop.health.stopped:
+            self._run_chunk(self._session.control_period)
+        self._publish()
+
+    def _reset(self) -> None:
+        self._session.loop.reset()
+        self._metrics = None
+        self._anchor()
+        self._publish()
+
+    def _load(self, session: Session, running: bool) -> None:
+        self._session = session
+        self._generation += 1
+        self._running = running
+        self._metrics = None
+        self._anchor()
+        self._publish()
+
+    def _scrub(self, index: int) -> None:
+        self._running = False
+        samples = self._session.loop.samples
+        if not samples:
+            return
+        k = min(max(index, 0), len(samples) - 1)
+        sample = samples[k]
+        self._snapshot = replace(
+            self._snapshot_now(),
+            truth=sample.truth,
+            estimate=model_of(sample),
+            command=sample.command,
+            count=k + 1,
+            scrubbed=True,
+        )
+
+    def _set_speed(self, speed: float | None) -> None:
+        self.speed = speed
+        self._anchor()
+
+    def _publish(self) -> None:
+        self._snapshot = self._snapshot_now()
+        self._published = time.perf_counter()
+
+    def _snapshot_now(self) -> Snapshot:
+        loop = self._session.loop
+        samples = loop.samples
+        last = samples[-1] if samples else None
+        wall = time.perf_counter()
+        self._rtf.append((wall, loop.time))
+        while len(self._rtf) > 2 and wall - self._rtf[1][0] >= RTF_WINDOW_S:
+            self._rtf.popleft()
+        (w0, t0), (w1, t1) = self._rtf[0], self._rtf[-1]
+        return Snapshot(
+            generation=self._generation,
+            session=self._session,
+            truth=loop.plant.state(),
+            estimate=model_of(last) if last else None,
+            command=last.command if last else None,
+            samples=samples,
+            count=len(samples),
+            scrubbed=False,
+            running=self._running,
+            real_time_factor=(t1 - t0) / (w1 - w0) if self._running and w1 > w0 else 0.0,
+            health=loop.health.as_dict(),
+            metrics=self._metrics,
+            stopped=loop.health.stopped,
+        )
+
+    # The scene thread.
+
+    def _render(self) -> None:
+        period = 1.0 / FRAME_HZ
+        due = time.perf_counter()
+        gui_due = due
+        drawn: Snapshot | None = None
+        while not self._stop.wait(max(due - time.perf_counter(), 0.0)):
+            now = time.perf_counter()
+            due = max(due + period, now)  # a late frame is dropped, not caught up on
+            snap = self._snapshot
+            if snap is not drawn:
+                start = time.thread_time()
+                self._draw(snap)
+                self.frame_us.append((time.thread_time() - start) * 1e6)
+                drawn = snap
+            if now >= gui_due:
+                gui_due = now + 1.0 / GUI_HZ
+                start = time.thread_time()
+                self.controls.refresh(snap)
+                self.gui_us.append((time.thread_time() - start) * 1e6)
+
+    def _draw(self, snap: Snapshot) -> None:
+        s = snap.session
+        if snap.generation != self.scene.generation:
+            chain = s.loop.plant.chain
+            self.scene.show_tube(
+                snap.generation,
+                chain,
+                s.design.magnets.outer_radius,
+                mount_position(chain, s.scenario.configuration),
+                s.desired,
+            )
+            self._slow_at = -math.inf  # the new tube's ghost and trace at once
+        now = time.perf_counter()
+        if not snap.running or now - self._slow_at >= 1.0 / SLOW_HZ:
+            # The model's ghost and the trace change only with a control tick and the trace
+            # is the largest node: while running they follow at SLOW_HZ, the tube at 30 Hz.
+            self._slow_at = now
+            self._estimate = snap.estimate
+            if snap.samples is not self._traced[0] or snap.count != self._traced[1]:
+                recorded = snap.samples[max(snap.count - TRACE_POINTS, 0) : snap.count]
+                tips = [s.truth.tip_position for s in recorded] or [snap.truth.tip_position]
+                self._trace, self._traced = np.array(tips), (snap.samples, snap.count)
+        self.scene.draw(snap.truth, self._estimate, self._trace)
+
+
+def check_address(host: str, port: int) -> None:
+    if not 1 <= port <= 65535:
+        raise TwinError(f"--port {port} is not a TCP port — give one in 1-65535")
+    try:
+        socket.getaddrinfo(host, port)
+    except OSError:
+        raise TwinError(
+            f"--host {host!r} is not an address of this machine — try 127.0.0.1"
+        ) from None
+
+
+def serve(scenario_file: Path | None, host: str, port: int) -> None:
+    """`twin view`: free steering, or the given scenario ready to play; serve until Ctrl-C."""
+    check_address(host, port)
+    scenarios = shipped_scenarios()
+    if scenario_file is None:
+        session = free_steering(FREE_MANIPULATOR, FREE_CONFIGURATION)
+    else:
+        scenario = load_scenario(scenario_file)
+        session = from_scenario(scenario)
+    viewer = Viewer(session, scenarios, host=host, port=port)
+    typer.echo(f"twin view: open {viewer.url}")
+    if host not in LOCAL_HOSTS:
+        typer.echo(f"notice: bound to {host}: the viewer is reachable from the network")
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.close()

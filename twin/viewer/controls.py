@@ -1,0 +1,305 @@
+"""The GUI panel and the field gizmo: what a person sets, and the status and plots they read.
+
+SI inside; the panel speaks mm, degrees, mT and A. GUI state is shared by every browser tab
+(viser's server-level GUI), so all tabs steer the same sim.
+
+Callbacks distinguish a person's change (the event names a client) from the server's own
+updates of the same widgets (no client): only a person's change of a dropdown rebuilds the
+loop. The gizmo sets the sliders, and a slider change turns the gizmo unless the gizmo's own
+callback made it, so a drag is never fought by its own echo.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import viser
+import viser.transforms as vtf
+
+from twin.model.assets import SHIPPED_DESIGNS
+from twin.model.mjcf import Configuration, mount_rotation
+from twin.plant.plant import ON_STOP
+from twin.scenario.metrics import errors
+from twin.scenario.schema import Scenario
+from twin.viewer import geometry as g
+from twin.viewer.session import FREE_FIELD_MT, FREE_STEERING, free_steering, from_scenario
+
+if TYPE_CHECKING:
+    from twin.viewer.app import Snapshot, Viewer
+
+SPEEDS: dict[str, float | None] = {"0.25×": 0.25, "1×": 1.0, "4×": 4.0, "max": None}
+CONFIGURATION_LABELS: dict[str, Configuration] = {
+    "vertical": "vertical",
+    "horizontal": "horizontal",
+    "horizontal 45°": "horizontal45",
+}
+MAX_FIELD_MT = 55.0  # one pair's most at the centre (paper III-B)
+PLOT_SAMPLES = 300
+HANDLE_POSITION = (0.07, 0.05, 0.0)  # beside the workspace, to the right in the first view
+HANDLE_SCALE = 0.04
+AXIS_COLOURS = ("#d9534f", "#3c9d3c", "#3b6fd8")
+TIP_CAMERA_SIZE = (120, 160)  # placeholder until the tip camera renders into it
+
+
+def field_rotation(configuration: Configuration, tilt: float, azimuth: float) -> np.ndarray:
+    """World rotation whose x axis is the field: tilted `tilt` rad off the tube's base axis,
+    towards `azimuth` rad about it from the base frame's y (R_base · Rx(azimuth) · Rz(tilt))."""
+    rx = vtf.SO3.from_x_radians(azimuth).as_matrix()
+    rz = vtf.SO3.from_z_radians(tilt).as_matrix()
+    return mount_rotation(configuration) @ rx @ rz
+
+
+def field_angles(configuration: Configuration, direction: np.ndarray) -> tuple[float, float]:
+    """(tilt, azimuth) in rad of a world direction, inverse of `field_rotation`'s x axis."""
+    d = mount_rotation(configuration).T @ direction
+    return math.acos(float(np.clip(d[0], -1.0, 1.0))), math.atan2(d[2], d[1])
+
+
+class Controls:
+    def __init__(self, viewer: Viewer, scenarios: dict[str, Scenario]) -> None:
+        session = viewer.session
+        self.viewer = viewer
+        self.scenarios = dict(scenarios)
+        if session.manual is None:  # the loaded scenario is in the list, whatever it holds
+            self.scenarios[session.scenario.name] = session.scenario
+        self._in_handle_callback = threading.local()
+        gui = viewer.server.gui
+        manipulators = tuple(dict.fromkeys((*SHIPPED_DESIGNS, session.scenario.manipulator)))
+        with gui.add_folder("Simulation"):
+            self.scenario = gui.add_dropdown(
+                "scenario",
+                (FREE_STEERING, *self.scenarios),
+                initial_value=FREE_STEERING
+                if session.manual is not None
+                else session.scenario.name,
+            )
+            self.manipulator = gui.add_dropdown(
+                "manipulator", manipulators, initial_value=session.scenario.manipulator
+            )
+            self.configuration = gui.add_dropdown(
+                "configuration",
+                tuple(CONFIGURATION_LABELS),
+                initial_value=_label(session.scenario.configuration),
+            )
+            self.run = gui.add_button_group("run", ("play", "pause", "step", "reset"))
+            self.speed = gui.add_dropdown(
+                "speed", tuple(SPEEDS), initial_value=_speed_label(viewer.speed)
+            )
+            self.sample = gui.add_slider("recorded sample", min=0, max=1, step=1, initial_value=0)
+        with gui.add_folder("Field at the tip"):
+            self.tilt = gui.add_slider(
+                "tilt off base axis (deg)", min=0.0, max=180.0, step=0.5, initial_value=0.0
+            )
+            self.azimuth = gui.add_slider(
+                "azimuth about it (deg)", min=-180.0, max=180.0, step=0.5, initial_value=0.0
+            )
+            self.magnitude = gui.add_slider(
+                "magnitude (mT)", min=0.0, max=MAX_FIELD_MT, step=0.5, initial_value=FREE_FIELD_MT
+            )
+        with gui.add_folder("Status"):
+            self.status = gui.add_markdown("")
+        with gui.add_folder("Metrics"):
+            self.metrics = gui.add_markdown("Run a scenario to its end to see its metrics.")
+        with gui.add_folder("Plots"):
+            self.tip_plot = _plot(gui, "tip position (mm)", ("x", "y", "z"))
+            self.error_plot = _plot(
+                gui, "plant − model error (mm)", ("tip x", "tip y", "tip z", "shape Δd")
+            )
+            self.current_plot = _plot(gui, "coil currents (A)", ("I1", "I2", "I3"))
+        with gui.add_folder("Tip camera"):
+            self.tip_camera = gui.add_image(
+                np.full((*TIP_CAMERA_SIZE, 3), 40, np.uint8), label="tip camera (not yet rendered)"
+            )
+        self.handle = viewer.server.scene.add_transform_controls(
+            "/field_handle",
+            scale=HANDLE_SCALE,
+            disable_axes=True,
+            disable_sliders=True,
+            position=HANDLE_POSITION,
+            wxyz=self._handle_wxyz(),
+        )
+        viewer.server.scene.add_mesh_simple(
+            "/field_handle/arrow",
+            *g.arrow(HANDLE_SCALE, 1e-3, 6e-3, 2.5e-3),
+            color=(40, 200, 230),
+            cast_shadow=False,
+        )
+        self._connect()
+
+    def wanted_field(self, configuration: Configuration) -> np.ndarray:
+        """The field (T) the sliders ask for in the given configuration's base frame."""
+        rotation = field_rotation(
+            configuration, math.radians(self.tilt.value), math.radians(self.azimuth.value)
+        )
+        return rotation[:, 0] * self.magnitude.value * 1e-3
+
+    def _configuration(self) -> Configuration:
+        return CONFIGURATION_LABELS[self.configuration.value]
+
+    def _handle_wxyz(self) -> np.ndarray:
+        rotation = field_rotation(
+            self._configuration(), math.radians(self.tilt.value), math.radians(self.azimuth.value)
+        )
+        return vtf.SO3.from_matrix(rotation).wxyz
+
+    def _connect(self) -> None:
+        viewer = self.viewer
+
+        @self.scenario.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is None:
+                return
+            if self.scenario.value == FREE_STEERING:
+                self._free_steering()
+                return
+            scenario = self.scenarios[self.scenario.value]
+            session = from_scenario(scenario)
+            self.manipulator.value = scenario.manipulator
+            self.configuration.value = _label(scenario.configuration)
+            viewer.load(session, running=False)  # wait for play
+
+        @self.manipulator.on_update
+        @self.configuration.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is None:
+                return
+            self.scenario.value = FREE_STEERING
+            self._free_steering()
+
+        @self.run.on_click
+        def _(_: viser.GuiEvent) -> None:
+            {
+                "play": viewer.play,
+                "pause": viewer.pause,
+                "step": viewer.step,
+                "reset": viewer.reset,
+            }[self.run.value]()
+
+        @self.speed.on_update
+        def _(_: viser.GuiEvent) -> None:
+            viewer.set_speed(SPEEDS[self.speed.value])
+
+        @self.sample.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                viewer.scrub(int(self.sample.value))
+
+        @self.tilt.on_update
+        @self.azimuth.on_update
+        @self.magnitude.on_update
+        def _(_: viser.GuiEvent) -> None:
+            viewer.set_field(self.wanted_field(self._configuration()))
+            if not getattr(self._in_handle_callback, "active", False):
+                self.handle.wxyz = self._handle_wxyz()
+
+        @self.handle.on_update
+        def _(_: viser.TransformControlsEvent) -> None:
+            direction = vtf.SO3(np.asarray(self.handle.wxyz)).as_matrix()[:, 0]
+            tilt, azimuth = field_angles(self._configuration(), direction)
+            self._in_handle_callback.active = True
+            try:
+                self.tilt.value = round(math.degrees(tilt) * 2) / 2
+                self.azimuth.value = round(math.degrees(azimuth) * 2) / 2
+            finally:
+                self._in_handle_callback.active = False
+
+    def _free_steering(self) -> None:
+        configuration = self._configuration()
+        session = free_steering(self.manipulator.value, configuration)
+        assert session.manual is not None
+        session.manual.wanted = self.wanted_field(configuration)
+        self.handle.wxyz = self._handle_wxyz()  # the same field, in the new base frame
+        self.viewer.load(session, running=True)
+
+    def refresh(self, snap: Snapshot) -> None:
+        """Status, metrics, scrubber and plots from one snapshot (the scene thread, at GUI_HZ)."""
+        free = snap.session.manual is not None
+        for slider in (self.tilt, self.azimuth, self.magnitude):
+            slider.disabled = not free
+        self.handle.visible = free
+        self.status.content = status_text(snap)
+        if snap.metrics is not None:
+            self.metrics.content = metrics_text(snap.metrics)
+        self.sample.max = max(snap.count - 1, 1)
+        if not snap.scrubbed:
+            self.sample.value = max(snap.count - 1, 0)
+        recorded = snap.samples[max(snap.count - PLOT_SAMPLES, 0) : snap.count]
+        if len(recorded) < 2:
+            return
+        t = np.array([s.truth.time for s in recorded])
+        tip = np.array([s.truth.tip_position for s in recorded]) * 1e3
+        currents = np.array([s.command.currents for s in recorded])
+        tip_error, shape_error = errors(recorded, snap.session.scenario)
+        self.tip_plot.data = (t, *tip.T)
+        self.error_plot.data = (t, *(tip_error.T * 1e3), shape_error * 1e3)
+        self.current_plot.data = (t, *currents.T)
+
+
+def status_text(snap: Snapshot) -> str:
+    if snap.stopped:
+        state = f"**stopped: {snap.stopped}** — reset"
+    elif snap.finished:
+        state = "**finished**"
+    elif snap.scrubbed:
+        state = f"**scrubbing** sample {snap.count - 1}"
+    else:
+        state = "**running**" if snap.running else "**paused**"
+    truth, health = snap.truth, snap.health
+    ratio = np.abs(truth.primary_angles) / snap.session.loop.plant.chain.flexures[0].limit
+    wanted = 1e3 * np.linalg.norm(snap.command.field) if snap.command else 0.0
+    at_tip = 1e3 * np.linalg.norm(truth.field_at_tip)
+    saturated = "yes" if snap.command is not None and snap.command.saturated else "no"
+    warnings = ", ".join(f"{k} ×{v}" for k, v in health["mujoco_warnings"].items()) or "none"
+    converged = snap.estimate is None or snap.estimate.converged
+    return "\n\n".join(
+        [
+            f"{state} · sim time {truth.time:.2f} s · real-time factor {snap.real_time_factor:.2f}",
+            f"field wanted {wanted:.1f} mT, at the tip {at_tip:.1f} mT · saturated: {saturated}"
+            f" ({100 * health['saturated_fraction']:.0f} % of ticks)",
+            f"flexures on their stops: {int(np.count_nonzero(ratio >= ON_STOP))} of {len(ratio)}"
+            f" (worst {100 * truth.stop_ratio:.0f} % of θ_max)",
+            f"MuJoCo warnings: {warnings} · model {'converged' if converged else 'NOT converged'}",
+        ]
+    )
+
+
+def metrics_text(metrics: dict[str, Any]) -> str:
+    tip = metrics["tip_error_mm"]
+    shape = metrics["shape_error_mm"]
+    return "\n\n".join(
+        [
+            f"**{metrics['scenario']}** · {metrics['samples']} samples",
+            "tip error (mm): "
+            + ", ".join(f"{a} {tip[a]['mean']:.3f} ± {tip[a]['std']:.3f}" for a in "xyz"),
+            f"shape error Δd (mm): {shape['mean']:.3f} ± {shape['std']:.3f}",
+            f"health ok: {metrics['health']['ok']}",
+        ]
+    )
+
+
+def _speed_label(speed: float | None) -> str:
+    return next(k for k, v in SPEEDS.items() if v == speed)
+
+
+def _label(configuration: Configuration) -> str:
+    return next(k for k, v in CONFIGURATION_LABELS.items() if v == configuration)
+
+
+def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUplotHandle:
+    colours = (*AXIS_COLOURS, "#888888")
+    return gui.add_uplot(
+        data=tuple(np.zeros(2) for _ in range(len(names) + 1)),
+        series=(
+            {"label": "t (s)"},
+            *(
+                {"label": n, "stroke": c, "width": 1.5}
+                for n, c in zip(names, colours, strict=False)
+            ),
+        ),
+        title=title,
+        scales={"x": {"time": False}},
+        aspect=1.6,
+    )

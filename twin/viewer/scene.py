@@ -1,0 +1,204 @@
+"""The 3D scene: the coil system and its workspace (drawn once), and the tube, its magnets,
+the model's ghost, the tip's trace and the field at the tip (posed every frame).
+
+It knows nothing of the loop: `show_tube` takes the geometry of one session and `draw` one
+state, so any plant state (live or recorded) can be shown.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+
+from twin.field import CoilSystem
+from twin.loop import Estimate
+from twin.model.chain import Chain
+from twin.plant import PlantState
+from twin.viewer import geometry as g
+
+CAMERA_POSITION = (0.085, -0.115, 0.045)
+CAMERA_LOOK_AT = (0.0, 0.0, 0.005)
+COIL_RING = 2e-3  # drawn ring radius of a coil
+PAIR_COLOURS = ((220, 90, 90), (90, 190, 90), (90, 120, 230))  # pairs on world x, y, z
+TUBE = np.array([175, 180, 190])  # titanium, far from its stops
+AMBER = np.array([245, 190, 40])
+RED = np.array([225, 35, 35])  # on its stop
+STOP_COLOUR_BREAK = 0.7  # stop ratio where the colour has turned amber
+MAGNET = (150, 25, 25)
+GHOST = (110, 170, 255)
+GHOST_OPACITY = 0.3
+GHOST_RADIUS = 1.6  # × the tube's: a sheath around the tube where plant and model agree
+TRACE = (230, 60, 200)
+TRACE_RADIUS = 2.5e-4
+TRACE_POINTS = 200  # control samples: 20 s at 10 Hz
+FIELD = (40, 200, 230)
+FIELD_M_PER_T = 1.0  # arrow length: 1 mm per mT
+ARROW = (0.02, 0.2, 0.06)  # shaft radius, head length, head radius per unit length
+DESIRED = (255, 150, 30)
+
+
+def stop_colours(ratio: np.ndarray) -> np.ndarray:
+    """Colour (n, 3) per stop ratio |primary angle| / limit: grey, amber at 0.7, red at 1."""
+    r = np.clip(ratio, 0.0, 1.0)[:, None]
+    low = TUBE + (AMBER - TUBE) * (r / STOP_COLOUR_BREAK)
+    high = AMBER + (RED - AMBER) * ((r - STOP_COLOUR_BREAK) / (1 - STOP_COLOUR_BREAK))
+    return np.where(r < STOP_COLOUR_BREAK, low, high).astype(np.uint8)
+
+
+class Scene:
+    def __init__(self, server: viser.ViserServer, coils: CoilSystem) -> None:
+        self.server = server
+        scene = server.scene
+        scene.set_up_direction("+z")
+        # Framed on the workspace (the coils, up to 0.32 m out, stay at the view's edge).
+        camera = server.initial_camera
+        camera.position = CAMERA_POSITION
+        camera.look_at = CAMERA_LOOK_AT
+        camera.up = (0.0, 0.0, 1.0)
+        camera.near = 1e-3
+        # Each coil as a thin ring at its mean radius and place: the real windings (45-65 mm
+        # square) would hide the workspace from every view.
+        for pair, colour in zip(coils.pairs, PAIR_COLOURS, strict=True):
+            for side, sign in (("a", 1), ("b", -1)):
+                scene.add_mesh_simple(
+                    f"/coils/pair{pair.channel}_{side}",
+                    *g.torus(pair.radius, COIL_RING, pair.axis, sign * pair.spacing / 2),
+                    color=colour,
+                    opacity=0.5,
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
+        r, h = coils.workspace_radius, coils.workspace_height
+        vertices, faces = g.open_cylinder(r, h)
+        scene.add_mesh_simple(
+            "/workspace/wall",
+            vertices,
+            faces,
+            color=(120, 150, 230),
+            opacity=0.08,
+            side="double",
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        rims = np.vstack([g.circle(r, np.array([0.0, 0.0, z])) for z in (-h / 2, h / 2)])
+        scene.add_line_segments("/workspace/rims", rims, (120, 150, 230), thickness=3e-4)
+        self.generation = -1  # which session the tube nodes were built for
+
+    def show_tube(
+        self,
+        generation: int,
+        chain: Chain,
+        magnet_radius: float,
+        model_base: np.ndarray,
+        desired: np.ndarray | None,
+    ) -> None:
+        """(Re)build the tube's nodes for one session's chain; same names replace the old ones."""
+        scene = self.server.scene
+        cylinder = g.unit_cylinder()
+        n_links = len(chain.links)
+        lengths = np.array([2 * link.com for link in chain.links])
+        self._limits = np.array([f.limit for f in chain.flexures])
+        self._model_base = model_base
+        self._radius = chain.radius
+        self._magnet_half = chain.magnet_thickness / 2
+        m = chain.magnet_count
+        identity = np.tile([1.0, 0.0, 0.0, 0.0], (n_links + m, 1))
+        # One batch for the links and, after them, the magnets: one pose update per frame.
+        radii = np.full(n_links, chain.radius)
+        self.bodies = scene.add_batched_meshes_simple(
+            "/tube/bodies",
+            *cylinder,
+            batched_wxyzs=identity,
+            batched_positions=np.zeros((n_links + m, 3)),
+            batched_scales=np.vstack(
+                [
+                    np.column_stack([lengths, radii, radii]),
+                    np.tile([chain.magnet_thickness, magnet_radius, magnet_radius], (m, 1)),
+                ]
+            ),
+            batched_colors=np.vstack([np.tile(TUBE, (n_links, 1)), np.tile(MAGNET, (m, 1))]),
+            lod="off",
+        )
+        self._colours = self.bodies.batched_colors.copy()
+        n_segments = len(chain.segment_arcs())
+        self.ghost = scene.add_batched_meshes_simple(
+            "/tube/ghost",
+            *cylinder,
+            batched_wxyzs=identity[:n_segments],
+            batched_positions=np.zeros((n_segments, 3)),
+            batched_scales=np.zeros((n_segments, 3)),
+            batched_colors=GHOST,
+            opacity=GHOST_OPACITY,
+            cast_shadow=False,
+            lod="off",
+            visible=False,
+        )
+        self.trace = scene.add_batched_meshes_simple(
+            "/tube/trace",
+            *cylinder,
+            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (TRACE_POINTS - 1, 1)),
+            batched_positions=np.zeros((TRACE_POINTS - 1, 3)),
+            batched_scales=np.zeros((TRACE_POINTS - 1, 3)),
+            batched_colors=TRACE,
+            cast_shadow=False,
+            lod="off",
+        )
+        # One arrow of unit length, scaled uniformly by |B|: a pose and a scale per frame.
+        self.field = scene.add_mesh_simple(
+            "/tube/field", *g.arrow(1.0, *ARROW), color=FIELD, cast_shadow=False
+        )
+        if desired is not None:
+            scene.add_line_segments("/tube/desired", g.polyline(desired), DESIRED, thickness=4e-4)
+        elif scene.get_handle_by_name("/tube/desired") is not None:
+            scene.remove_by_name("/tube/desired")
+        self._drawn_estimate: Estimate | None = None
+        self._drawn_trace: np.ndarray | None = None
+        self.generation = generation
+
+    def draw(self, truth: PlantState, estimate: Estimate | None, trace: np.ndarray) -> None:
+        """Pose every moving node for one state; `trace` (k ≥ 1, 3) holds recent tip positions.
+
+        An estimate or trace already drawn is not sent again: they change only with a
+        control tick, and the caller may hold them back to spare the sim the GIL time."""
+        wxyzs = g.quaternions(truth.link_rotations)
+        m = len(truth.magnet_positions)
+        # The magnets' frames are the last link's: their centres lie on its axis.
+        magnets = truth.magnet_positions - self._magnet_half * truth.link_rotations[-1][:, 0]
+        # Link j hangs from flexure j - 1: it shows how near that flexure is to its stop.
+        ratio = np.abs(truth.primary_angles) / self._limits
+        colours = self._colours.copy()
+        colours[:-m] = stop_colours(np.concatenate([[0.0], ratio]))
+        with self.server.atomic():
+            self.bodies.batched_positions = np.vstack([truth.link_positions, magnets])
+            self.bodies.batched_wxyzs = np.vstack([wxyzs, np.repeat(wxyzs[-1:], m, 0)])
+            if not np.array_equal(colours, self._colours):  # mostly unchanged: skip its cost
+                self.bodies.batched_colors = self._colours = colours
+            self._draw_field(truth.tip_position, truth.field_at_tip)
+            if estimate is not self._drawn_estimate:
+                if estimate is not None:
+                    shape = np.vstack([self._model_base, estimate.segment_positions])
+                    self._pose(self.ghost, shape, GHOST_RADIUS * self._radius)
+                self.ghost.visible = estimate is not None
+                self._drawn_estimate = estimate
+            if trace is not self._drawn_trace:
+                points = trace[-TRACE_POINTS:]
+                if len(points) < TRACE_POINTS:  # zero-length segments pad to a fixed count
+                    padding = np.repeat(points[:1], TRACE_POINTS - len(points), 0)
+                    points = np.vstack([padding, points])
+                self._pose(self.trace, points, TRACE_RADIUS)
+                self._drawn_trace = trace
+
+    @staticmethod
+    def _pose(node: viser.BatchedMeshHandle, points: np.ndarray, radius: float) -> None:
+        """Lay a batch of unit cylinders along the polyline through `points`."""
+        positions, wxyzs, scales = g.segment_poses(points[:-1], points[1:], radius)
+        node.batched_positions = positions
+        node.batched_wxyzs = wxyzs
+        node.batched_scales = scales
+
+    def _draw_field(self, tip: np.ndarray, field: np.ndarray) -> None:
+        length = float(np.linalg.norm(field)) * FIELD_M_PER_T
+        direction = field / np.linalg.norm(field) if length > 0 else np.array([1.0, 0.0, 0.0])
+        self.field.position = tip
+        self.field.wxyz = g.segment_poses(tip[None], (tip + direction)[None], 0.0)[1][0]
+        self.field.scale = length
