@@ -1,7 +1,9 @@
 """`twin bench model`: cost of one physics step of every generated model.
 
-Measured with the tube horizontal under gravity and a 1 mN·m tip moment, so that most
-primary flexures sit on their stops and the limit rows are active — the expensive case.
+Measured with the tube horizontal under gravity and a 25 mT field across it, so that most
+primary flexures sit on their stops and the limit rows are active — the expensive case. The
+plant step (field and gradient at the magnets, wrench, mj_step1/2) is timed against a bare
+mj_step loop on the same model and state.
 """
 
 from __future__ import annotations
@@ -11,31 +13,52 @@ import numpy as np
 
 from twin.bench.timing import emit, us_per_call
 from twin.design import load_design
+from twin.field import currents_for_field, load_calibration, load_coils
 from twin.model.assets import SHIPPED_DESIGNS
 from twin.model.chain import FIDELITIES, build_chain
-from twin.model.mjcf import ModelOptions, build_spec
+from twin.model.mjcf import ModelOptions
+from twin.plant import Plant
 
-TIP_MOMENT = np.array([0.0, 1e-3, 0.0])
+FIELD = np.array([0.0, 0.0, 25e-3])  # T: across the horizontal tube, lifting it
+TIP_MOMENT = np.array([0.0, 1e-3, 0.0])  # N·m, for tools that load a bare model
+
+
+def loaded_plant(design: str, fidelity: str) -> Plant:
+    field = load_calibration()
+    plant = Plant(
+        build_chain(load_design(design)), design, ModelOptions(fidelity, "horizontal"), field
+    )
+    tip = plant.state().magnet_positions[0]
+    plant.set_currents(currents_for_field(field, FIELD, tip, load_coils().current_limits).currents)
+    for _ in range(round(3.0 / plant.timestep)):  # settle onto the stops
+        plant.step()
+    return plant
 
 
 def loaded_model(design: str, fidelity: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    chain = build_chain(load_design(design))
-    model = build_spec(chain, design, ModelOptions(fidelity, "horizontal")).compile()
-    data = mujoco.MjData(model)
-    data.xfrc_applied[model.body("magnet0").id, 3:] = TIP_MOMENT
-    mujoco.mj_step(model, data, round(3.0 / model.opt.timestep))  # settle onto the stops
-    return model, data
+    """A bare model on its stops under gravity and a constant tip moment."""
+    plant = Plant(
+        build_chain(load_design(design)),
+        design,
+        ModelOptions(fidelity, "horizontal"),
+        load_calibration(),
+    )
+    plant.data.xfrc_applied[plant.model.body("magnet0").id, 3:] = TIP_MOMENT
+    mujoco.mj_step(plant.model, plant.data, round(3.0 / plant.timestep))
+    return plant.model, plant.data
 
 
 def run(as_json: bool) -> None:
     rows = []
     for design in SHIPPED_DESIGNS:
         for fidelity in FIDELITIES:
-            model, data = loaded_model(design, fidelity)
-            step_us = us_per_call(lambda m=model, d=data: mujoco.mj_step(m, d))
+            plant = loaded_plant(design, fidelity)
+            model, data = plant.model, plant.data
+            plant_us = us_per_call(plant.step)
             active = int(
                 np.count_nonzero(data.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
             )
+            bare_us = us_per_call(lambda m=model, d=data: mujoco.mj_step(m, d))
             rows.append(
                 {
                     "model": f"{design}_{fidelity}",
@@ -43,8 +66,10 @@ def run(as_json: bool) -> None:
                     "limits_active": active,
                     "timestep_ms": model.opt.timestep * 1e3,
                     "integrator": "discrete",
-                    "mj_step_us": step_us,
-                    "real_time_factor": model.opt.timestep / (step_us * 1e-6),
+                    "plant_step_us": plant_us,
+                    "plant_real_time_factor": model.opt.timestep / (plant_us * 1e-6),
+                    "mj_step_us": bare_us,
+                    "mj_step_real_time_factor": model.opt.timestep / (bare_us * 1e-6),
                 }
             )
-    emit("physics step per model (bare mj_step, horizontal, on the stops)", rows, as_json)
+    emit("physics step per model (horizontal, 25 mT, on the stops)", rows, as_json)
