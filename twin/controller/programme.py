@@ -61,7 +61,29 @@ def arc_angle(offset: float, length: float) -> float:
     return brentq(lambda phi: length * (1 - math.cos(phi)) / phi - offset, 1e-12, math.pi / 2)
 
 
-class TrajectoryProgramme:
+class FieldProgramme:
+    """An open-loop programme of wanted fields at the tip, made through the inverse map at
+    the estimated magnet position; subclasses say which field is wanted when."""
+
+    def __init__(self, field_model: FieldSource, limits: np.ndarray) -> None:
+        self.field_model = field_model
+        self.limits = limits
+
+    def reset(self) -> None:
+        pass
+
+    def wanted_field(self, t: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def update(self, time: float, estimate: Estimate) -> Command:
+        wanted = self.wanted_field(time)
+        result = currents_for_field(
+            self.field_model, wanted, estimate.magnet_positions[0], self.limits
+        )
+        return Command(result.currents, wanted, result.saturated)
+
+
+class TrajectoryProgramme(FieldProgramme):
     def __init__(
         self,
         path: Path,
@@ -72,17 +94,13 @@ class TrajectoryProgramme:
         field_model: FieldSource,
         limits: np.ndarray,
     ) -> None:
+        super().__init__(field_model, limits)
         self.path = path
         self.axis = base_rotation[:, 0]
         self.lateral = base_rotation[:, 1:]  # world directions of the base frame's y and z
         self.length = length
         self.B_max = B_max
         self.settle = settle
-        self.field_model = field_model
-        self.limits = limits
-
-    def reset(self) -> None:
-        pass
 
     def wanted_field(self, t: float) -> np.ndarray:
         offset = self.lateral @ self.path(max(t - self.settle, 0.0))
@@ -92,39 +110,21 @@ class TrajectoryProgramme:
         direction = math.cos(phi) * self.axis + math.sin(phi) * side
         return ramp(t) * self.B_max * direction
 
-    def update(self, time: float, estimate: Estimate) -> Command:
-        wanted = self.wanted_field(time)
-        result = currents_for_field(
-            self.field_model, wanted, estimate.magnet_positions[0], self.limits
-        )
-        return Command(result.currents, wanted, result.saturated)
-
 
 def interpolate(rows: np.ndarray, t: float) -> np.ndarray:
     """Row [t, x, y, z] of a schedule at time t, linearly interpolated, held after its end."""
     return np.array([np.interp(t, rows[:, 0], rows[:, k]) for k in (1, 2, 3)])
 
 
-class FieldSchedule:
+class FieldSchedule(FieldProgramme):
     """Rows [t, Bx, By, Bz] (T): the wanted field at the tip, through the inverse map."""
 
     def __init__(self, rows: np.ndarray, field_model: FieldSource, limits: np.ndarray) -> None:
+        super().__init__(field_model, limits)
         self.rows = rows
-        self.field_model = field_model
-        self.limits = limits
-
-    def reset(self) -> None:
-        pass
 
     def wanted_field(self, t: float) -> np.ndarray:
         return interpolate(self.rows, t)
-
-    def update(self, time: float, estimate: Estimate) -> Command:
-        wanted = self.wanted_field(time)
-        result = currents_for_field(
-            self.field_model, wanted, estimate.magnet_positions[0], self.limits
-        )
-        return Command(result.currents, wanted, result.saturated)
 
 
 class CurrentSchedule:

@@ -8,14 +8,14 @@ the package uses.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from twin.errors import TwinError, validation_message
+from twin.datafile import load_data
+from twin.errors import TwinError
 from twin.paths import DESIGNS
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -130,18 +130,7 @@ def load_design(name_or_file: str | Path) -> Design:
         if not path.exists():
             shipped = ", ".join(sorted(p.stem for p in DESIGNS.glob("*.toml")))
             raise TwinError(f"unknown design '{name_or_file}' — use one of {shipped} or a file")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise TwinError(f"design file {path} does not exist — check the path") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise TwinError(f"design file {path} cannot be read: {error}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise TwinError(f"design file {path} is not valid TOML: {error}") from None
-    try:
-        parsed = _DesignFile.model_validate(raw)
-    except ValidationError as error:
-        raise TwinError(validation_message(error, path)) from None
+    parsed, _ = load_data(path, _DesignFile, "design")
     design = _to_si(parsed)
     check_buildable(design, path)
     return design

@@ -9,15 +9,15 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from twin.errors import TwinError, validation_message
+from twin.datafile import load_data
+from twin.errors import TwinError
 from twin.paths import COILS
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -129,19 +129,7 @@ def workspace_contains(points: np.ndarray, radius: float, height: float) -> np.n
 def load_coils(path: str | Path | None = None) -> CoilSystem:
     """Load and check a coil-system file; the shipped PaCMag file by default."""
     path = Path(path) if path is not None else COILS / "pacmag.toml"
-    try:
-        data = path.read_bytes()
-        raw = tomllib.loads(data.decode())
-    except FileNotFoundError:
-        raise TwinError(f"coil file {path} does not exist — check the path") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise TwinError(f"coil file {path} cannot be read: {error}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise TwinError(f"coil file {path} is not valid TOML: {error}") from None
-    try:
-        parsed = _CoilFile.model_validate(raw)
-    except ValidationError as error:
-        raise TwinError(validation_message(error, path)) from None
+    parsed, data = load_data(path, _CoilFile, "coil")
     coils = _to_si(parsed, hashlib.sha256(data).hexdigest())
     check_coils(coils, parsed.amplifier.peak_current_A, path)
     return coils

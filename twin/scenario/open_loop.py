@@ -7,6 +7,7 @@ import numpy as np
 
 from twin.controller.programme import (
     CurrentSchedule,
+    FieldProgramme,
     FieldSchedule,
     TrajectoryProgramme,
     line_path,
@@ -15,9 +16,9 @@ from twin.controller.programme import (
 from twin.errors import TwinError
 from twin.estimator.model import ModelEstimator
 from twin.field import FieldSource, currents_for_field
-from twin.loop import Controller, SimLoop
+from twin.loop import SimLoop
 from twin.model.mjcf import mount_rotation
-from twin.quasistatic import QuasiStaticModel
+from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.parts import Parts
 from twin.scenario.schema import Scenario, Schedule, Trajectory
 
@@ -27,14 +28,16 @@ FEASIBILITY_SAMPLES = 64
 def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     model = QuasiStaticModel(parts.nominal, scenario.fidelity, scenario.configuration)
     controller = programme(scenario, parts.nominal.length, parts.field_map, parts.limits)
-    check_feasible(scenario, controller, model.solve(no_field).magnet_positions[0])
+    if isinstance(controller, FieldProgramme):  # currents beyond the limits are only scaled
+        tip = model.solve(uniform_field(np.zeros(3))).magnet_positions[0]
+        check_feasible(scenario, controller, tip)
     estimator = ModelEstimator(model, parts.field_map)
     return SimLoop(parts.plant, estimator, controller, scenario.rates.control_hz)
 
 
 def programme(
     scenario: Scenario, length: float, field_map: FieldSource, limits: np.ndarray
-) -> Controller:
+) -> FieldProgramme | CurrentSchedule:
     c = scenario.control
     if isinstance(c, Trajectory):
         amplitude, period = c.amplitude_mm * 1e-3, c.period_s
@@ -59,15 +62,13 @@ def programme(
     return FieldSchedule(rows, field_map, limits)
 
 
-def check_feasible(scenario: Scenario, controller: Controller, tip: np.ndarray) -> None:
+def check_feasible(scenario: Scenario, controller: FieldProgramme, tip: np.ndarray) -> None:
     """Refuse, before running, a programme whose field the coils cannot make at the tip."""
     c = scenario.control
-    if isinstance(c, Schedule) and c.kind == "currents":
-        return  # currents beyond the limits are scaled and reported as saturation
     times = (
-        np.linspace(0, scenario.duration_s, FEASIBILITY_SAMPLES)
-        if isinstance(c, Trajectory)
-        else np.array([row[0] for row in c.points])
+        np.array([row[0] for row in c.points])
+        if isinstance(c, Schedule)
+        else np.linspace(0, scenario.duration_s, FEASIBILITY_SAMPLES)
     )
     for t in times:
         wanted = controller.wanted_field(t)
@@ -78,7 +79,3 @@ def check_feasible(scenario: Scenario, controller: Controller, tip: np.ndarray) 
                 f"t = {t:.2f} s (only {100 * result.scale:.0f} % of it within the current "
                 "limits) — lower control.B_max_mT or the schedule's field"
             )
-
-
-def no_field(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return np.zeros((len(points), 3)), np.zeros((len(points), 3, 3))

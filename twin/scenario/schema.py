@@ -7,13 +7,12 @@ builder converts them to SI.
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from twin.errors import TwinError, validation_message
+from twin.datafile import load_data
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Scale = Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)]
@@ -154,16 +153,4 @@ class Scenario(_Strict):
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise TwinError(f"scenario file {path} does not exist — check the path") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise TwinError(f"scenario file {path} cannot be read: {error}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise TwinError(f"scenario file {path} is not valid TOML: {error}") from None
-    try:
-        return Scenario.model_validate(raw)
-    except ValidationError as error:
-        raise TwinError(validation_message(error, path)) from None
+    return load_data(Path(path), Scenario, "scenario")[0]
