@@ -16,6 +16,7 @@ from twin.field.calibration import (
     measure,
     read_calibration,
 )
+from twin.field.fitted import SMALL_BATCH
 from twin.field.harmonic import harmonic_polynomials, laplacian
 from twin.field.validation import compare
 
@@ -95,6 +96,22 @@ def test_few_and_many_point_evaluations_agree(fitted) -> None:
         np.testing.assert_allclose(g_one[0], g_many[k], rtol=1e-12, atol=1e-16)
     beta = fitted.unit_field(points)
     np.testing.assert_allclose(beta @ currents, b_many, rtol=1e-12, atol=1e-18)
+
+
+def test_compiled_single_point_path_equals_the_batched_numpy_path(fitted) -> None:
+    rng = np.random.default_rng(11)
+    n = SMALL_BATCH + 50  # more than SMALL_BATCH at once: the numpy path
+    r = fitted.workspace_radius * np.sqrt(rng.uniform(0, 1, n))
+    angle = rng.uniform(0, 2 * np.pi, n)
+    z = fitted.workspace_height * rng.uniform(-0.5, 0.5, n)
+    points = np.column_stack([r * np.cos(angle), r * np.sin(angle), z])
+    currents = np.array([-14.0, 5.0, 9.0])
+    batched = (fitted.unit_field(points), *fitted.field_and_gradient(points, currents))
+    scales = [np.abs(out).max() for out in batched]
+    for k in range(0, n, 10):
+        single = (fitted.unit_field(points[k]), *fitted.field_and_gradient(points[k], currents))
+        for one, many, scale in zip(single, batched, scales, strict=True):
+            np.testing.assert_allclose(one[0], many[k], rtol=1e-12, atol=1e-12 * scale)
 
 
 def test_synthetic_measurements_carry_the_configured_seeded_noise(coils) -> None:

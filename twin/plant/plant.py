@@ -49,9 +49,9 @@ class Plant:
         self.model = build_spec(chain, name, options).compile()
         self.data = mujoco.MjData(self.model)
         self.currents = np.zeros(3)
-        self._magnets = np.array(
-            [self.model.body(f"magnet{k}").id for k in range(chain.magnet_count)]
-        )
+        # The magnets are consecutive bodies: a slice gives views, not copies, every step.
+        first = self.model.body("magnet0").id
+        self._magnets = slice(first, first + chain.magnet_count)
         self._moment = chain.dipole_moment * moment_scale
         self._segments = np.array(
             [self.model.site(f"segment{k:02d}").id for k in range(len(chain.segment_arcs()))]
@@ -67,7 +67,7 @@ class Plant:
         # Start from rest: a tube released straight would fall onto its stops and bounce.
         self._initial_qpos = self.model.qpos0.copy() if initial_qpos is None else initial_qpos
         self.reset()
-        check_moments(self._moment * self.data.xmat[self._magnets][:, [0, 3, 6]])
+        check_moments(self._moment * self.data.xmat[self._magnets, 0::3])
 
     @property
     def timestep(self) -> float:
@@ -80,7 +80,7 @@ class Plant:
         # mj_step1 brings the magnets' poses up to date before the wrench is computed.
         mujoco.mj_step1(self.model, self.data)
         positions = self.data.xpos[self._magnets]
-        axes = self.data.xmat[self._magnets][:, [0, 3, 6]]  # body x axis = dipole direction
+        axes = self.data.xmat[self._magnets, 0::3]  # body x axis = dipole direction
         B, dBdp = self.field.field_and_gradient(positions, self.currents)
         forces, torques = magnet_wrench(B, dBdp, self._moment * axes)
         self.data.xfrc_applied[self._magnets, :3] = forces
