@@ -10,6 +10,8 @@ from pathlib import Path
 import mujoco
 import pytest
 
+from twin.field import BiotSavartField, CoilSystem, FittedField, load_calibration, load_coils
+
 
 @pytest.fixture
 def mujoco_warnings() -> Iterator[list[str]]:
@@ -35,3 +37,18 @@ def all_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
     assert result.returncode == 0, result.stderr
     return out
+
+
+@pytest.fixture(scope="session")
+def coils() -> CoilSystem:
+    return load_coils()
+
+
+@pytest.fixture(scope="session")
+def fitted() -> FittedField:
+    return load_calibration()
+
+
+@pytest.fixture(scope="session")
+def truth(coils: CoilSystem) -> BiotSavartField:
+    return BiotSavartField(coils)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from twin.errors import TwinError
-from twin.field import BiotSavartField, load_calibration, load_coils
+from twin.field import BiotSavartField, load_calibration
 from twin.field.calibration import (
     DEFAULT_FILE,
     CalibrationPlan,
@@ -19,16 +19,6 @@ from twin.field.calibration import (
 from twin.field.fitted import SMALL_BATCH
 from twin.field.harmonic import harmonic_polynomials, laplacian
 from twin.field.validation import compare
-
-
-@pytest.fixture(scope="module")
-def coils():
-    return load_coils()
-
-
-@pytest.fixture(scope="module")
-def fitted():
-    return load_calibration()
 
 
 def test_basis_is_harmonic_with_2l_plus_1_polynomials_per_degree() -> None:

@@ -7,30 +7,12 @@ from scipy.spatial.transform import Rotation
 
 from twin.errors import TwinError
 from twin.field import (
-    BiotSavartField,
     check_moments,
     currents_for_field,
-    load_calibration,
-    load_coils,
     magnet_wrench,
     wrench_about,
 )
 from twin.field.biot_savart import pair_filaments
-
-
-@pytest.fixture(scope="module")
-def coils():
-    return load_coils()
-
-
-@pytest.fixture(scope="module")
-def fitted():
-    return load_calibration()
-
-
-@pytest.fixture(scope="module")
-def truth(coils):
-    return BiotSavartField(coils)
 
 
 def _points_and_fields(n: int, seed: int, magnitude: float):

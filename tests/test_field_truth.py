@@ -8,21 +8,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from twin.errors import TwinError
-from twin.field import BiotSavartField, load_coils
+from twin.field import load_coils
 from twin.field.biot_savart import Filaments, filament_field, pair_filaments
 from twin.paths import COILS
 
 MU_0 = 4e-7 * np.pi  # within 1e-9 of the CODATA value magpylib uses
-
-
-@pytest.fixture(scope="module")
-def coils():
-    return load_coils()
-
-
-@pytest.fixture(scope="module")
-def truth(coils):
-    return BiotSavartField(coils)
 
 
 @pytest.mark.parametrize("axis", [0, 1, 2])
