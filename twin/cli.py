@@ -78,7 +78,7 @@ def run(
 @app.command()
 def view(
     scenario: Annotated[
-        Path | None, typer.Argument(help="A scenario file, ready to play; free steering without.")
+        Path | None, typer.Argument(help="A scenario file to play; free steering without.")
     ] = None,
     port: Annotated[int, typer.Option(help="Port; the next free one if it is taken.")] = 8080,
     host: Annotated[

@@ -13,6 +13,7 @@ kept: on a shared machine noise only adds time.
 
 from __future__ import annotations
 
+import itertools
 import statistics
 import subprocess
 import sys
@@ -74,10 +75,13 @@ def attached_rtf(scenario: Scenario) -> tuple[float, Viewer]:
 
 
 def draw_cost(viewer: Viewer) -> float:
-    """µs to draw one frame with nothing else running: its own cost, no GIL waits."""
+    """µs to draw one frame with nothing else running: its own cost, no GIL waits. Two
+    states alternate, since viser sends nothing for an unchanged pose; the ghost and trace
+    (10 Hz) are drawn once, as a frame between control ticks finds them."""
     snap = viewer.snapshot
+    states = itertools.cycle([s.truth for s in snap.samples[-2:]])
     trace = np.array([s.truth.tip_position for s in snap.samples[-TRACE_POINTS:]])
-    return us_per_call(lambda: viewer.scene.draw(snap.truth, snap.estimate, trace))
+    return us_per_call(lambda: viewer.scene.draw(next(states), snap.estimate, trace))
 
 
 def run(as_json: bool) -> None:

@@ -15,6 +15,11 @@ from twin.model.mjcf import ModelOptions, build_spec
 ON_STOP = 0.99  # a primary flexure at ≥ 99 % of θ_i^max is on its stop
 PAST_STOP = 1.02  # beyond 102 % it has sailed past it: the model is wrong there
 REST_SETTLE = 0.5  # s with the coils off before time 0
+WARNINGS = [
+    name.removeprefix("mjWARN_").lower()
+    for name in mujoco.mjtWarning.__members__
+    if name.startswith("mjWARN_")
+]
 
 
 @dataclass(frozen=True)
@@ -101,8 +106,8 @@ class Plant:
             self.step()
         self.data.qvel[:] = 0
         self.data.time = 0.0
-        for warning in self.data.warning:
-            warning.number = 0
+        for i in range(len(WARNINGS)):
+            self.data.warning[i].number = 0
         mujoco.mj_forward(self.model, self.data)
 
     def state(self) -> PlantState:
@@ -123,11 +128,9 @@ class Plant:
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters since the last reset, by name, non-zero ones only."""
-        return {
-            mujoco.mjtWarning(i).name.removeprefix("mjWARN_").lower(): int(w.number)
-            for i, w in enumerate(self.data.warning)
-            if w.number
-        }
+        # Indexing mjData.warning is 10x faster than iterating it (the viewer asks 30 times/s).
+        counts = [self.data.warning[i].number for i in range(len(WARNINGS))]
+        return {name: int(n) for name, n in zip(WARNINGS, counts, strict=True) if n}
 
     def is_finite(self) -> bool:
         return bool(np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())

@@ -3,8 +3,8 @@
 Threads and what they own:
 - the sim thread is the only one that touches the loop: it steps it in short chunks, paced to
   `speed` × real time (or flat out), and between chunks runs the commands other threads queue
-  (play, pause, step, reset, load, scrub). After each chunk it publishes a `Snapshot`, an
-  immutable view of that moment, by replacing one reference;
+  (play, pause, step, reset, load, scrub). Up to 30 times a second, and after every command,
+  it publishes a `Snapshot`, an immutable view of that moment, by replacing one reference;
 - the scene thread redraws whenever a new snapshot is out, at most 30 times a second, and
   refreshes the GUI's plots and status twice a second. It only reads snapshots, so physics
   never waits for drawing, and however fast physics runs the browsers get ~30 frames/s;
@@ -15,6 +15,7 @@ Browsers come and go without the sim noticing: viser broadcasts to whoever is co
 
 from __future__ import annotations
 
+import ipaddress
 import math
 import queue
 import socket
@@ -38,6 +39,7 @@ from twin.model.mjcf import mount_position
 from twin.plant import PlantState
 from twin.scenario.metrics import compute_metrics, model_of
 from twin.scenario.schema import Scenario, load_scenario
+from twin.viewer.controls import Controls
 from twin.viewer.scene import TRACE_POINTS, Scene
 from twin.viewer.session import (
     FREE_CONFIGURATION,
@@ -54,7 +56,6 @@ SLOW_HZ = 10.0
 RTF_WINDOW_S = 1.0  # the status's real-time factor is measured over the last second
 BEHIND_S = 0.25  # a paced sim this far behind real time stops trying to catch up
 COMMAND_TIMEOUT_S = 30.0
-LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
 @dataclass(frozen=True)
@@ -94,8 +95,6 @@ class Viewer:
         speed: float | None = 1.0,
         running: bool = True,
     ) -> None:
-        from twin.viewer.controls import Controls  # it drives this class: import at use
-
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.scene = Scene(self.server, load_coils())
         self.speed = speed  # × real time; None: as fast as the sim goes
@@ -111,6 +110,7 @@ class Viewer:
             queue.SimpleQueue()
         )
         self._stop = threading.Event()
+        self._rate = 0.0  # sim s per wall s of the last chunk
         self._traced: tuple[list[Sample], int] = ([], -1)  # the record and count drawn
         self._estimate: Estimate | None = None
         self._slow_at = -math.inf
@@ -194,11 +194,7 @@ class Viewer:
     def _run_commands(self, timeout: float) -> None:
         """Run queued commands, waiting up to `timeout` s for the first one."""
         try:
-            command, done = (
-                self._commands.get(timeout=timeout)
-                if timeout > 0
-                else (self._commands.get_nowait())
-            )
+            command, done = self._commands.get(timeout=timeout)
         except queue.Empty:
             return
         while True:
@@ -214,11 +210,12 @@ class Viewer:
 
     def _advance(self) -> None:
         # Chunks are short so commands and snapshots are never far apart: half a frame's
-        # worth of sim time when paced (every frame finds a fresh snapshot), one control
-        # period when flat out.
+        # worth of sim time when paced (every frame finds a fresh snapshot); flat out, about
+        # one frame's wall time, as each `run` has a fixed cost (~80 µs, mostly its scan of
+        # MuJoCo's warnings) that one-tick chunks made 2 % of the sim's time.
         period = self._session.control_period
         if self.speed is None:
-            self._run_chunk(period)
+            self._run_chunk(max(self._rate / FRAME_HZ, period))
         else:
             self._run_chunk(min(self.speed / (2 * FRAME_HZ), period))
 
@@ -227,7 +224,10 @@ class Viewer:
         loop = s.loop
         if s.manual is None:  # a scenario stops at its end
             duration = min(duration, s.scenario.duration_s - loop.time)
-        if not loop.run(max(duration, loop.plant.timestep)):
+        start, sim_start = time.perf_counter(), loop.time
+        ok = loop.run(max(duration, loop.plant.timestep))
+        self._rate = (loop.time - sim_start) / max(time.perf_counter() - start, 1e-9)
+        if not ok:
             self._running = False  # the loop says why in its health
         elif s.manual is None and loop.time >= s.scenario.duration_s - 1e-9:
             self._metrics = compute_metrics(loop.samples, loop.health, s.scenario)
@@ -264,8 +264,9 @@ class Viewer:
     def _step(self) -> None:
         self._running = False
         if self._metrics is None and not self._session.loop.health.stopped:
-            self._run_chunk(self._session.control_period)
-        self._publish()
+            self._run_chunk(self._session.control_period)  # publishes: not running
+        else:
+            self._publish()
 
     def _reset(self) -> None:
         self._session.loop.reset()
@@ -377,11 +378,21 @@ class Viewer:
         self.scene.draw(snap.truth, self._estimate, self._trace)
 
 
+def is_loopback(host: str) -> bool:
+    """Whether every address `host` names is this machine's loopback (checked resolvable)."""
+    infos = socket.getaddrinfo(host, None)
+    return all(ipaddress.ip_address(info[4][0]).is_loopback for info in infos)
+
+
 def check_address(host: str, port: int) -> None:
+    """Bad input before the server starts: viser would try port after port on a host that
+    cannot be bound at all."""
     if not 1 <= port <= 65535:
         raise TwinError(f"--port {port} is not a TCP port — give one in 1-65535")
     try:
-        socket.getaddrinfo(host, port)
+        family = socket.getaddrinfo(host, None)[0][0]
+        with socket.socket(family) as probe:
+            probe.bind((host, 0))
     except OSError:
         raise TwinError(
             f"--host {host!r} is not an address of this machine — try 127.0.0.1"
@@ -389,7 +400,7 @@ def check_address(host: str, port: int) -> None:
 
 
 def serve(scenario_file: Path | None, host: str, port: int) -> None:
-    """`twin view`: free steering, or the given scenario ready to play; serve until Ctrl-C."""
+    """`twin view`: free steering, or the given scenario playing; serve until Ctrl-C."""
     check_address(host, port)
     scenarios = shipped_scenarios()
     if scenario_file is None:
@@ -399,7 +410,7 @@ def serve(scenario_file: Path | None, host: str, port: int) -> None:
         session = from_scenario(scenario)
     viewer = Viewer(session, scenarios, host=host, port=port)
     typer.echo(f"twin view: open {viewer.url}")
-    if host not in LOCAL_HOSTS:
+    if not is_loopback(host):
         typer.echo(f"notice: bound to {host}: the viewer is reachable from the network")
     try:
         while True:

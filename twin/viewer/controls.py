@@ -38,10 +38,11 @@ CONFIGURATION_LABELS: dict[str, Configuration] = {
 }
 MAX_FIELD_MT = 55.0  # one pair's most at the centre (paper III-B)
 PLOT_SAMPLES = 300
-HANDLE_POSITION = (0.07, 0.05, 0.0)  # beside the workspace, to the right in the first view
-HANDLE_SCALE = 0.04
+HANDLE_POSITION = (0.05, 0.035, -0.03)  # low and right in the first view, clear of the tube
+HANDLE_SCALE = 0.03
 AXIS_COLOURS = ("#d9534f", "#3c9d3c", "#3b6fd8")
 TIP_CAMERA_SIZE = (120, 160)  # placeholder until the tip camera renders into it
+NO_METRICS = "Run a scenario to its end to see its metrics."
 
 
 def field_rotation(configuration: Configuration, tilt: float, azimuth: float) -> np.ndarray:
@@ -102,7 +103,7 @@ class Controls:
         with gui.add_folder("Status"):
             self.status = gui.add_markdown("")
         with gui.add_folder("Metrics"):
-            self.metrics = gui.add_markdown("Run a scenario to its end to see its metrics.")
+            self.metrics = gui.add_markdown(NO_METRICS)
         with gui.add_folder("Plots"):
             self.tip_plot = _plot(gui, "tip position (mm)", ("x", "y", "z"))
             self.error_plot = _plot(
@@ -125,7 +126,6 @@ class Controls:
             "/field_handle/arrow",
             *g.arrow(HANDLE_SCALE, 1e-3, 6e-3, 2.5e-3),
             color=(40, 200, 230),
-            cast_shadow=False,
         )
         self._connect()
 
@@ -150,33 +150,23 @@ class Controls:
 
         @self.scenario.on_update
         def _(event: viser.GuiEvent) -> None:
-            if event.client is None:
-                return
-            if self.scenario.value == FREE_STEERING:
-                self._free_steering()
-                return
-            scenario = self.scenarios[self.scenario.value]
-            session = from_scenario(scenario)
-            self.manipulator.value = scenario.manipulator
-            self.configuration.value = _label(scenario.configuration)
-            viewer.load(session, running=False)  # wait for play
+            if event.client is not None:
+                self.select(self.scenario.value)
 
         @self.manipulator.on_update
         @self.configuration.on_update
         def _(event: viser.GuiEvent) -> None:
-            if event.client is None:
-                return
-            self.scenario.value = FREE_STEERING
-            self._free_steering()
+            if event.client is not None:
+                self.select(FREE_STEERING)
 
         @self.run.on_click
-        def _(_: viser.GuiEvent) -> None:
+        def _(event: viser.GuiEvent) -> None:
             {
                 "play": viewer.play,
                 "pause": viewer.pause,
                 "step": viewer.step,
                 "reset": viewer.reset,
-            }[self.run.value]()
+            }[event.target.value]()
 
         @self.speed.on_update
         def _(_: viser.GuiEvent) -> None:
@@ -206,7 +196,22 @@ class Controls:
             finally:
                 self._in_handle_callback.active = False
 
-    def _free_steering(self) -> None:
+    def select(self, name: str) -> None:
+        """What the scenario list (or the tube's dropdowns, for free steering) asks for: a
+        scenario, loaded paused for play; free steering, rebuilt with the chosen manipulator
+        and configuration and the sliders' field, and running."""
+        self.scenario.value = name
+        if name != FREE_STEERING:
+            scenario = self.scenarios[name]
+            self.scenario.disabled = True  # building takes seconds (closed loop: calibration)
+            try:
+                session = from_scenario(scenario)
+            finally:
+                self.scenario.disabled = False
+            self.manipulator.value = scenario.manipulator
+            self.configuration.value = _label(scenario.configuration)
+            self.viewer.load(session, running=False)
+            return
         configuration = self._configuration()
         session = free_steering(self.manipulator.value, configuration)
         assert session.manual is not None
@@ -221,8 +226,7 @@ class Controls:
             slider.disabled = not free
         self.handle.visible = free
         self.status.content = status_text(snap)
-        if snap.metrics is not None:
-            self.metrics.content = metrics_text(snap.metrics)
+        self.metrics.content = metrics_text(snap.metrics) if snap.metrics else NO_METRICS
         self.sample.max = max(snap.count - 1, 1)
         if not snap.scrubbed:
             self.sample.value = max(snap.count - 1, 0)
@@ -269,15 +273,17 @@ def status_text(snap: Snapshot) -> str:
 def metrics_text(metrics: dict[str, Any]) -> str:
     tip = metrics["tip_error_mm"]
     shape = metrics["shape_error_mm"]
-    return "\n\n".join(
-        [
-            f"**{metrics['scenario']}** · {metrics['samples']} samples",
-            "tip error (mm): "
-            + ", ".join(f"{a} {tip[a]['mean']:.3f} ± {tip[a]['std']:.3f}" for a in "xyz"),
-            f"shape error Δd (mm): {shape['mean']:.3f} ± {shape['std']:.3f}",
-            f"health ok: {metrics['health']['ok']}",
-        ]
-    )
+    lines = [
+        f"**{metrics['scenario']}** · {metrics['samples']} samples",
+        "plant − model tip error (mm): "
+        + ", ".join(f"{a} {tip[a]['mean']:.3f} ± {tip[a]['std']:.3f}" for a in "xyz"),
+        f"shape error Δd (mm): {shape['mean']:.3f} ± {shape['std']:.3f}",
+    ]
+    if "tracking_error_mm" in metrics:  # closed loop
+        tracking = metrics["tracking_error_mm"]["desired_vs_truth"]
+        lines.append(f"tracking error (mm): {tracking['mean']:.2f} ± {tracking['std']:.2f}")
+    lines.append(f"health ok: {metrics['health']['ok']}")
+    return "\n\n".join(lines)
 
 
 def _speed_label(speed: float | None) -> str:

@@ -7,6 +7,8 @@ state, so any plant state (live or recorded) can be shown.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import viser
 
@@ -16,8 +18,9 @@ from twin.model.chain import Chain
 from twin.plant import PlantState
 from twin.viewer import geometry as g
 
-CAMERA_POSITION = (0.085, -0.115, 0.045)
-CAMERA_LOOK_AT = (0.0, 0.0, 0.005)
+# Looking at a point right of the centre puts the workspace left of the GUI panel.
+CAMERA_POSITION = (0.1, -0.105, 0.045)
+CAMERA_LOOK_AT = (0.015, 0.011, 0.0)
 COIL_RING = 2e-3  # drawn ring radius of a coil
 PAIR_COLOURS = ((220, 90, 90), (90, 190, 90), (90, 120, 230))  # pairs on world x, y, z
 TUBE = np.array([175, 180, 190])  # titanium, far from its stops
@@ -50,6 +53,14 @@ class Scene:
         self.server = server
         scene = server.scene
         scene.set_up_direction("+z")
+        # Shadows of millimetre parts say nothing and the environment map only adds sheen;
+        # both cost a CPU-rendered browser (headless Chromium, or a laptop without a GPU)
+        # most of its frame rate: measured 0.9 frames/s with them, 11 without.
+        scene.configure_default_lights(cast_shadow=False)
+        scene.configure_environment_map(None)
+        scene.add_light_hemisphere(
+            "/light/sky", sky_color=(255, 255, 255), ground_color=(120, 120, 130), intensity=1.5
+        )
         # Framed on the workspace (the coils, up to 0.32 m out, stay at the view's edge).
         camera = server.initial_camera
         camera.position = CAMERA_POSITION
@@ -65,8 +76,6 @@ class Scene:
                     *g.torus(pair.radius, COIL_RING, pair.axis, sign * pair.spacing / 2),
                     color=colour,
                     opacity=0.5,
-                    cast_shadow=False,
-                    receive_shadow=False,
                 )
         r, h = coils.workspace_radius, coils.workspace_height
         vertices, faces = g.open_cylinder(r, h)
@@ -77,8 +86,6 @@ class Scene:
             color=(120, 150, 230),
             opacity=0.08,
             side="double",
-            cast_shadow=False,
-            receive_shadow=False,
         )
         rims = np.vstack([g.circle(r, np.array([0.0, 0.0, z])) for z in (-h / 2, h / 2)])
         scene.add_line_segments("/workspace/rims", rims, (120, 150, 230), thickness=3e-4)
@@ -129,7 +136,6 @@ class Scene:
             batched_scales=np.zeros((n_segments, 3)),
             batched_colors=GHOST,
             opacity=GHOST_OPACITY,
-            cast_shadow=False,
             lod="off",
             visible=False,
         )
@@ -140,13 +146,10 @@ class Scene:
             batched_positions=np.zeros((TRACE_POINTS - 1, 3)),
             batched_scales=np.zeros((TRACE_POINTS - 1, 3)),
             batched_colors=TRACE,
-            cast_shadow=False,
             lod="off",
         )
         # One arrow of unit length, scaled uniformly by |B|: a pose and a scale per frame.
-        self.field = scene.add_mesh_simple(
-            "/tube/field", *g.arrow(1.0, *ARROW), color=FIELD, cast_shadow=False
-        )
+        self.field = scene.add_mesh_simple("/tube/field", *g.arrow(1.0, *ARROW), color=FIELD)
         if desired is not None:
             scene.add_line_segments("/tube/desired", g.polyline(desired), DESIRED, thickness=4e-4)
         elif scene.get_handle_by_name("/tube/desired") is not None:
@@ -197,8 +200,13 @@ class Scene:
         node.batched_scales = scales
 
     def _draw_field(self, tip: np.ndarray, field: np.ndarray) -> None:
-        length = float(np.linalg.norm(field)) * FIELD_M_PER_T
-        direction = field / np.linalg.norm(field) if length > 0 else np.array([1.0, 0.0, 0.0])
+        # Three numbers: plain floats are several times quicker here than numpy calls.
+        bx, by, bz = field.tolist()
+        size = math.sqrt(bx * bx + by * by + bz * bz)
         self.field.position = tip
-        self.field.wxyz = g.segment_poses(tip[None], (tip + direction)[None], 0.0)[1][0]
-        self.field.scale = length
+        if size > 0:  # the shortest turn from x onto B, as in `segment_poses`
+            w = 1.0 + bx / size
+            wxyz = (0.0, 0.0, 0.0, 1.0) if w < 1e-9 else (w, 0.0, -bz / size, by / size)
+            norm = math.sqrt(sum(q * q for q in wxyz))
+            self.field.wxyz = tuple(q / norm for q in wxyz)
+        self.field.scale = size * FIELD_M_PER_T

@@ -1,0 +1,271 @@
+"""The viewer without a browser: its scene, controls, playback and serving, through viser's
+server-side API (a browser's change of a widget runs the same callbacks)."""
+
+from __future__ import annotations
+
+import math
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+import viser.transforms as vtf
+
+from twin.model.assets import SHIPPED_DESIGNS
+from twin.model.mjcf import CONFIGURATIONS, mount_position, mount_rotation
+from twin.paths import SCENARIOS
+from twin.scenario.build import build_loop
+from twin.scenario.metrics import compute_metrics
+from twin.scenario.schema import load_scenario
+from twin.viewer import Session, Viewer, free_steering, from_scenario
+from twin.viewer.app import is_loopback
+from twin.viewer.controls import field_angles, field_rotation
+from twin.viewer.scene import TRACE_POINTS
+from twin.viewer.session import FREE_STEERING, shipped_scenarios
+
+TWIN = [sys.executable, "-m", "twin.cli"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_until(condition: Callable[[], object], timeout: float = 20.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+
+
+@pytest.fixture
+def start() -> Iterator[Callable[..., Viewer]]:
+    """Start viewers on free ports; every one is closed after the test."""
+    started: list[Viewer] = []
+
+    def make(session: Session, **kwargs: object) -> Viewer:
+        viewer = Viewer(session, port=kwargs.pop("port", free_port()), **kwargs)  # type: ignore[arg-type]
+        started.append(viewer)
+        return viewer
+
+    yield make
+    for viewer in started:
+        viewer.close()
+
+
+def drawn(viewer: Viewer) -> bool:
+    """The scene shows the latest snapshot's tube (float32 on the wire: µm agreement)."""
+    snap = viewer.snapshot
+    bodies = viewer.server.scene.get_handle_by_name("/tube/bodies")
+    n = len(snap.truth.link_positions)
+    return (
+        viewer.scene.generation == snap.generation
+        and bodies.batched_positions.shape[0] == n + len(snap.truth.magnet_positions)
+        and np.allclose(bodies.batched_positions[:n], snap.truth.link_positions, atol=1e-6)
+    )
+
+
+def test_scene_is_built_for_each_manipulator(start: Callable[..., Viewer]) -> None:
+    viewer = start(free_steering("long", "vertical"), running=False)
+    scene = viewer.server.scene
+    for pair in (1, 2, 3):
+        for side in "ab":
+            assert scene.get_handle_by_name(f"/coils/pair{pair}_{side}") is not None
+    assert scene.get_handle_by_name("/workspace/wall") is not None
+    assert scene.get_handle_by_name("/field_handle") is not None
+    for name in SHIPPED_DESIGNS:
+        session = free_steering(name, "vertical")
+        viewer.load(session, running=False)
+        viewer.step()  # one control tick: a model estimate for the ghost
+        wait_until(lambda: drawn(viewer), what=f"the {name} tube drawn")
+        chain = session.loop.plant.chain
+        bodies = scene.get_handle_by_name("/tube/bodies")
+        assert bodies.batched_positions.shape == (len(chain.links) + chain.magnet_count, 3)
+        assert len(chain.links) == len(chain.flexures) + 1
+        ghost = scene.get_handle_by_name("/tube/ghost")
+        wait_until(lambda g=ghost: g.visible, what="the model's ghost shown")
+        assert ghost.batched_positions.shape == (len(chain.segment_arcs()), 3)
+        # The ghost starts at the model's base and ends where the model puts the tip.
+        base = mount_position(chain, "vertical")
+        np.testing.assert_allclose(ghost.batched_positions[0], base, atol=1e-6)
+        assert scene.get_handle_by_name("/tube/trace").batched_positions.shape[0] == (
+            TRACE_POINTS - 1
+        )
+        field = scene.get_handle_by_name("/tube/field")
+        np.testing.assert_allclose(field.position, viewer.snapshot.truth.tip_position, atol=1e-6)
+        assert field.scale == pytest.approx(20e-3, rel=0.05)  # 1 mm per mT, 20 mT
+
+
+def test_trajectory_scenario_draws_its_desired_path(start: Callable[..., Viewer]) -> None:
+    scenario = load_scenario(SCENARIOS / "vertical_square_15mT.toml")
+    viewer = start(from_scenario(scenario), running=False)
+    wait_until(lambda: drawn(viewer), what="the tube drawn")
+    desired = viewer.server.scene.get_handle_by_name("/tube/desired")
+    corners = desired.points.reshape(-1, 3) * 1e3
+    # A 10 mm square across the vertical tube's base axis: ±10 mm in world x and y.
+    assert np.abs(corners[:, :2]).max() == pytest.approx(10.0, abs=0.1)
+    viewer.load(free_steering("long", "vertical"), running=False)
+    wait_until(lambda: drawn(viewer), what="the free tube drawn")
+    assert viewer.server.scene.get_handle_by_name("/tube/desired") is None
+
+
+def test_field_slider_moves_the_simulated_tip(start: Callable[..., Viewer]) -> None:
+    viewer = start(free_steering("long", "vertical"), speed=None)
+    wait_until(lambda: viewer.snapshot.time > 1.0, what="the tube to settle")
+    before = viewer.snapshot.truth.tip_position
+    viewer.controls.tilt.value = 40.0  # runs the slider's callback, as a browser's move does
+    tilt = math.radians(40)
+    # Vertical: the base axis is world -z and azimuth 0 is the base frame's y, world +y.
+    expected = 20e-3 * np.array([0.0, math.sin(tilt), -math.cos(tilt)])
+    np.testing.assert_allclose(viewer.session.manual.wanted, expected, atol=1e-12)
+    handle_x = vtf.SO3(np.asarray(viewer.controls.handle.wxyz)).as_matrix()[:, 0]
+    np.testing.assert_allclose(handle_x, expected / 20e-3, atol=1e-9)  # the gizmo follows
+    t0 = viewer.snapshot.time
+    wait_until(lambda: viewer.snapshot.time > t0 + 2.0, what="2 s of sim")
+    after = viewer.snapshot.truth.tip_position
+    assert after[1] - before[1] > 5e-3  # bent towards +y by the field
+    np.testing.assert_allclose(viewer.snapshot.truth.field_at_tip, expected, rtol=0.02, atol=2e-4)
+
+
+def test_choosing_a_tube_or_a_scenario_rebuilds_the_loop(start: Callable[..., Viewer]) -> None:
+    viewer = start(free_steering("long", "vertical"), scenarios=shipped_scenarios())
+    controls = viewer.controls
+    controls.magnitude.value = 30.0
+    controls.manipulator.value = "short"  # set as a browser would; a person's change selects
+    controls.configuration.value = "horizontal 45°"
+    controls.select(FREE_STEERING)
+    session = viewer.session
+    assert session.manual is not None and viewer.snapshot.running
+    assert (session.design.name, session.scenario.configuration) == ("short", "horizontal45")
+    # The sliders' field carries over, along the new base axis.
+    axis = mount_rotation("horizontal45")[:, 0]
+    np.testing.assert_allclose(session.manual.wanted, 30e-3 * axis, atol=1e-12)
+    wait_until(lambda: drawn(viewer), what="the short tube drawn")
+    bodies = viewer.server.scene.get_handle_by_name("/tube/bodies")
+    assert bodies.batched_positions.shape[0] == 2 * 9 + 1 + 3  # short: N = 9; 3 magnets
+
+    controls.select("vertical_square_15mT")
+    assert viewer.session.manual is None and not viewer.snapshot.running
+    assert (controls.manipulator.value, controls.configuration.value) == ("long", "vertical")
+    wait_until(lambda: controls.tilt.disabled, what="the field sliders disabled")
+
+
+@pytest.mark.parametrize("configuration", CONFIGURATIONS)
+def test_gizmo_angles_invert_the_slider_rotation(configuration: str) -> None:
+    for tilt, azimuth in [(0.3, -2.0), (1.2, 0.7), (2.9, 3.0)]:
+        direction = field_rotation(configuration, tilt, azimuth)[:, 0]
+        assert field_angles(configuration, direction) == pytest.approx((tilt, azimuth))
+
+
+def test_pause_step_reset(start: Callable[..., Viewer]) -> None:
+    viewer = start(free_steering("short", "horizontal45"), running=False)
+    period = viewer.session.control_period
+    assert viewer.snapshot.time == 0.0
+    viewer.step()
+    assert viewer.snapshot.time == pytest.approx(period)
+    assert viewer.snapshot.count == 1
+    viewer.play()
+    wait_until(lambda: viewer.snapshot.time > 0.5, what="the sim to run")
+    viewer.pause()
+    paused = viewer.snapshot.time
+    time.sleep(0.3)
+    assert viewer.snapshot.time == paused
+    viewer.reset()
+    assert viewer.snapshot.time == 0.0
+    assert viewer.snapshot.count == 0
+
+
+def test_scenario_playback_reaches_the_end_and_reports_the_headless_metrics(
+    start: Callable[..., Viewer],
+) -> None:
+    scenario = load_scenario(SCENARIOS / "vertical_square_15mT.toml").model_copy(
+        update={"duration_s": 5.0}
+    )
+    headless = build_loop(scenario)
+    headless.run(scenario.duration_s)
+    expected = compute_metrics(headless.samples, headless.health, scenario)
+
+    viewer = start(from_scenario(scenario), speed=None, running=False)
+    viewer.play()
+    wait_until(lambda: viewer.snapshot.finished, what="the scenario's end")
+    snap = viewer.snapshot
+    assert snap.time == pytest.approx(scenario.duration_s)
+    assert not snap.running
+    # The same loop in chunks: the very same samples, so the very same metrics.
+    for key in ("samples", "tip_error_mm", "shape_error_mm"):
+        assert snap.metrics[key] == expected[key]
+    wait_until(lambda: "vertical_square_15mT" in viewer.controls.metrics.content, what="metrics")
+    viewer.play()  # a finished run stays finished
+    assert viewer.snapshot.finished and viewer.snapshot.time == snap.time
+
+    viewer.scrub(0)  # back over the record: the first sample, shown as it was
+    assert viewer.snapshot.scrubbed
+    assert viewer.snapshot.truth is snap.samples[0].truth
+    wait_until(lambda: drawn(viewer), what="the scrubbed sample drawn")
+    viewer.reset()
+    assert viewer.snapshot.time == 0.0 and not viewer.snapshot.finished
+
+
+def test_a_second_server_on_a_taken_port_moves_on(start: Callable[..., Viewer]) -> None:
+    port = free_port()
+    first = start(free_steering("long", "vertical"), port=port)
+    second = start(free_steering("long", "vertical"), port=port)
+    assert first.server.get_port() == port
+    assert second.server.get_port() != port
+    for viewer in (first, second):
+        assert f":{viewer.server.get_port()}" in viewer.url
+        with urllib.request.urlopen(viewer.url, timeout=10) as page:
+            assert page.status == 200
+
+
+def test_loopback_hosts_need_no_network_notice() -> None:
+    assert is_loopback("127.0.0.1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0")
+
+
+def test_cli_view_prints_the_port_it_got_and_stops_on_ctrl_c() -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        process = subprocess.Popen(
+            [*TWIN, "view", "--port", str(port)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        try:
+            lines = []
+            while not any(line.startswith("twin view: open") for line in lines):
+                line = process.stdout.readline()
+                assert line, "".join(lines)
+                lines.append(line)
+            url = lines[-1].split()[-1]
+            assert url.startswith("http://127.0.0.1:") and not url.endswith(f":{port}")
+            with urllib.request.urlopen(url, timeout=10) as page:
+                assert page.status == 200
+            assert not any(line.startswith("notice:") for line in lines)
+        finally:
+            process.send_signal(signal.SIGINT)
+            assert process.wait(timeout=20) == 0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["missing.toml"], "does not exist"),
+        (["--port", "70000"], "not a TCP port"),
+        (["--host", "no.such.host.invalid"], "not an address"),
+    ],
+)
+def test_cli_view_rejects_bad_input(args: list[str], message: str) -> None:
+    result = subprocess.run([*TWIN, "view", *args], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert message in result.stderr
