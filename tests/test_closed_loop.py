@@ -29,7 +29,8 @@ def test_fusion_beats_both_of_its_sources(all_runs: Path, path: Path) -> None:
     metrics = json.loads((all_runs / path.stem / "metrics.json").read_text())
     error = {k: v["mean"] for k, v in metrics["estimate_error_mm"].items()}
     assert error["fusion"] < error["model"] and error["fusion"] < error["fbg"], error
-    assert (all_runs / path.stem / "closed_loop.png").stat().st_size > 10_000
+    for plot in ("closed_loop.png", "tip_paths.png"):
+        assert (all_runs / path.stem / plot).stat().st_size > 10_000
 
 
 def without_mismatch(path: Path, tmp_path: Path) -> Path:

@@ -96,3 +96,14 @@ def test_stops_hold_under_the_worst_scenario_load(configuration: str, fidelity: 
         settle(model, data, 1.44e-3 * np.array(direction) / np.linalg.norm(direction), 4.0)
         worst = max(worst, primary_ratio(model, data, mech.theta_i_max))
     assert 0.99 < worst < 1.02
+
+
+def test_insertion_stage_moves_the_whole_tube_along_its_axis(mujoco_warnings) -> None:
+    chain = build_chain(load_design("long"))
+    model = build_spec(chain, "long", ModelOptions("planar", "horizontal", stage=True)).compile()
+    data = mujoco.MjData(model)
+    model.opt.gravity[:] = 0
+    data.ctrl[model.actuator("stage").id] = 0.02  # push the tube 20 mm in
+    mujoco.mj_step(model, data, round(3.0 / model.opt.timestep))
+    assert data.site("tip").xpos[0] == pytest.approx(0.02, abs=1e-4)  # straight tip at x = 0
+    assert abs(data.site("tip").xpos[2]) < 1e-9 and not mujoco_warnings

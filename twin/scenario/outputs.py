@@ -134,7 +134,7 @@ def write_report(
     if scenario.outputs.plots:
         lines += ["![tip](tip.png)", "", "![shape](shape.png)", ""]
         if "tracking_error_mm" in metrics:
-            lines += ["![closed loop](closed_loop.png)", ""]
+            lines += ["![closed loop](closed_loop.png)", "", "![tip paths](tip_paths.png)", ""]
     path.write_text("\n".join(lines))
 
 
@@ -229,5 +229,38 @@ def plot_closed_loop(path: Path, samples: list[Sample], scenario: Scenario) -> N
     axes[0].legend(fontsize=7, ncol=5, loc="upper right")
     axes[4].set_xlabel("time (s)")
     fig.suptitle(f"{scenario.name} (base frame)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def plot_tip_paths(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+    """The paper's Fig. 7(b): tip paths across the base axis seen by the calibrated FBG, the
+    model, the fusion and the truth, with the desired path."""
+    rotation = mount_rotation(scenario.configuration)
+    base = samples[0].truth.link_positions[0]
+
+    def lateral(points: list[np.ndarray]) -> np.ndarray:
+        return (np.array(points) - base) @ rotation[:, 1:] * MM
+
+    fbg = [s.estimate.sources["fbg"].tip_position for s in samples if "fbg" in s.estimate.sources]
+    traces = [
+        ("desired", [s.command.target.position for s in samples], "k--"),
+        ("truth", [s.truth.tip_position for s in samples], "-"),
+        ("model", [model_of(s).tip_position for s in samples], "-"),
+        ("fusion", [s.estimate.tip_position for s in samples], "-"),
+    ]
+    fig = Figure(figsize=(6, 6))
+    ax = fig.subplots()
+    if fbg:
+        yz = lateral(fbg)
+        ax.plot(yz[:, 0], yz[:, 1], ".", ms=1, color="C3", label="FBG (calibrated)")
+    for name, points, style in traces:
+        yz = lateral(points)
+        ax.plot(yz[:, 0], yz[:, 1], style, lw=1, label=name)
+    ax.set_xlabel("tip y, base frame (mm)")
+    ax.set_ylabel("tip z, base frame (mm)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{scenario.name}: tip paths")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

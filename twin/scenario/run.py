@@ -16,6 +16,7 @@ from twin.scenario.outputs import (
     plot_closed_loop,
     plot_shape,
     plot_tip,
+    plot_tip_paths,
     write_metrics,
     write_report,
     write_timeseries,
@@ -63,5 +64,6 @@ def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
             plot_shape(folder / "shape.png", p.loop.samples)
             if "tracking_error_mm" in metrics:
                 plot_closed_loop(folder / "closed_loop.png", p.loop.samples, s)
+                plot_tip_paths(folder / "tip_paths.png", p.loop.samples, s)
         write_report(folder / "report.md", metrics, s, failures)
     return Result(s, metrics, failures, out / s.name)
