@@ -11,12 +11,13 @@ and with the flexures' built-in stops the well-posed problem is min U subject to
 Algorithm: projected Newton (Bertsekas 1982) on the box, with the analytic Hessian. Why:
 the primary stiffness (2.4e-3 N·m/rad) is of the order of the geometric stiffness of gravity
 and field, and 280× below the auxiliary one, so the problem is badly scaled and strongly
-nonlinear. Measured on the three `twin bench quasistatic` cases (126 DoF, cold start):
-L-BFGS-B with the analytic gradient needed 47–151 evaluations (16–47 ms), and still 13–67
-(5–24 ms) with the coordinates scaled by √k; fsolve on the KKT residual with a finite-
-difference Jacobian ~140 evaluations (~20 ms). Newton converges in 3–6 iterations from the
-straight tube and 1–3 warm, each one O(n) gradient, one O(n²) Hessian and one ≤126×126
-Cholesky (~0.25 ms in all). The active set changes freely through the projection, so one
+nonlinear. Measured on the three `twin bench quasistatic` cases (126 DoF, cold start,
+with the earlier numpy gradient at ~120 µs per evaluation): L-BFGS-B with the analytic
+gradient needed 47–151 evaluations (16–47 ms), and still 13–67 (5–24 ms) with the
+coordinates scaled by √k; fsolve on the KKT residual with a finite-difference Jacobian ~140
+evaluations (~20 ms). Newton converges in 3–6 iterations from the straight tube and 1–3
+warm, each one O(n) gradient, one O(n²) Hessian and one ≤126×126 Cholesky (~0.1 ms in all,
+~40 µs of it the Cholesky). The active set changes freely through the projection, so one
 iteration can put dozens of joints on their stops. Where the load makes the tube unstable
 (the Hessian is indefinite) the step also follows the most negative curvature, so the
 solver does not stall on a saddle.
@@ -39,14 +40,12 @@ from scipy.linalg.lapack import dpotrf, dpotrs
 from twin.errors import TwinError
 from twin.model.chain import Chain, Fidelity
 from twin.model.mjcf import Configuration
+from twin.quasistatic.kernels import kernels
 from twin.quasistatic.kinematics import (
     Frames,
     Kinematics,
     build_kinematics,
-    cross,
-    forward,
     segment_positions,
-    skew,
     tip_position,
 )
 
@@ -88,6 +87,9 @@ class _State:
     B: np.ndarray  # (M, 3)
     dBdp: np.ndarray  # (M, 3, 3)
     energy: float
+    gradient: np.ndarray  # (n,) ∂U/∂q
+    lever: np.ndarray  # (2N, 3, 3) A_j = Σ_distal (p_b − r_j)⊗F_b
+    torque: np.ndarray  # (3,) T = Σ_k μ_k × B_k
 
 
 class QuasiStaticModel:
@@ -119,9 +121,9 @@ class QuasiStaticModel:
         self._moment = moment_scale * kin.dipole_moment
         self._bound = kin.limit  # inf where a coordinate has no stop
         self._stop_scale = float(kin.limit[kin.primary].min())
-        self._diagonal = np.diag_indices(kin.n_dof)
+        self._all = np.arange(kin.n_dof)
         self._warm = np.zeros(kin.n_dof)
-        # (free set, upper Cholesky factor of its Hessian) from the last Newton step.
+        # (free set, lower Cholesky factor of its Hessian) from the last Newton step.
         self._factor: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -141,59 +143,55 @@ class QuasiStaticModel:
 
     def gradient(self, q: np.ndarray, field: Field) -> np.ndarray:
         """∂U/∂q = τ − Jᵀ W (Eq. 10 residual): elastic torque less the load's joint torque."""
-        return self._gradient(self._state(np.asarray(q, dtype=float), field))[0]
+        return self._state(np.asarray(q, dtype=float), field).gradient
 
     def hessian(self, q: np.ndarray, field: Field) -> np.ndarray:
         """∂²U/∂q² (exact where ∂B/∂p is constant over the magnets)."""
-        state = self._state(np.asarray(q, dtype=float), field)
-        upper = np.triu(self._hessian(state, *self._gradient(state)[1:]))
+        upper = np.triu(self._hessian(self._state(np.asarray(q, dtype=float), field), self._all))
         return upper + np.triu(upper, 1).T
 
     def _state(self, q: np.ndarray, field: Field) -> _State:
-        kin = self.kin
-        frames = forward(kin, q)
-        B, dBdp = _evaluate_field(field, frames.magnet)
-        moment = self._moment * frames.magnet_axis
-        energy = (
-            0.5 * np.dot(kin.stiffness * q, q)
-            - self._link_weight.ravel() @ frames.com[1:].ravel()
-            - self._magnet_weight @ frames.magnet.sum(axis=0)
-            - moment @ B.sum(axis=0)
-        )
-        return _State(q, frames, moment, B, dBdp, float(energy))
+        """FK, the field at the magnets, then U, ∂U/∂q and the distal loads in one sweep.
 
-    def _gradient(self, s: _State) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The O(n) backward accumulation of the distal load at every joint.
-
-        Each joint carries the net force S_F and moment of everything beyond it; a hinge
-        of axis ω through r_j feels ω·[(S_M − r_j × S_F)], S_M the moment about the origin.
-        The magnet force is f = ∇(μ·B) = (∂B/∂p)ᵀμ (= (μ·∇)B when curl-free), the exact
+        The sweep is the O(n) backward accumulation of the distal load at every joint: each
+        joint carries the net force S_F and moment of everything beyond it; a hinge of axis
+        ω through r_j feels ω·[(S_M − r_j × S_F)], S_M the moment about the origin. The
+        magnet force is f = ∇(μ·B) = (∂B/∂p)ᵀμ (= (μ·∇)B when curl-free), the exact
         derivative of the energy, and the magnet torque is μ × B.
         """
-        kin, frames = self.kin, s.frames
-        magnet_force = self._magnet_weight + s.moment @ s.dBdp  # (∂B/∂p)ᵀμ per magnet
-        torque = cross(s.moment, s.B.sum(axis=0))
-        # Per moving link: force, moment about the origin and p⊗F (for the Hessian); the
-        # magnets ride on the last link.
-        force = self._link_weight.copy()
-        force[-1] += magnet_force.sum(axis=0)
-        moment = cross(frames.com[1:], self._link_weight)
-        moment[-1] += cross(frames.magnet, magnet_force).sum(axis=0) + torque
-        pf = frames.com[1:, :, None] * self._link_weight[:, None, :]
-        pf[-1] += frames.magnet.T @ magnet_force
-        S_F = _distal_sum(force)
-        about_joint = _distal_sum(moment) - cross(frames.joint, S_F)
-        load = (self._per_joint(frames.axis) * about_joint[:, None, :]).sum(axis=2).ravel()
-        return kin.stiffness * s.q - load, S_F, _distal_sum(pf), torque
+        kin = self.kin
+        compiled = kernels()
+        rotation, origin, axis, com, magnet = compiled.frames(
+            q,
+            kin.dof_joint,
+            kin.dof_slot,
+            kin.base_rotation,
+            kin.base_position,
+            kin.reach,
+            kin.link_com,
+            kin.magnet_offset,
+        )
+        frames = Frames(rotation, origin[1:], axis, com, magnet, rotation[-1, :, 0])
+        B, dBdp = _evaluate_field(field, magnet)
+        moment = self._moment * frames.magnet_axis
+        energy, gradient, lever, torque = compiled.load(
+            q,
+            kin.stiffness,
+            kin.dof_joint,
+            axis,
+            frames.joint,
+            com,
+            magnet,
+            self._link_weight,
+            self._magnet_weight,
+            moment,
+            B,
+            dBdp,
+        )
+        return _State(q, frames, moment, B, dBdp, energy, gradient, lever, torque)
 
-    def _per_joint(self, x: np.ndarray) -> np.ndarray:
-        """(n, 3) per coordinate -> (2N, c, 3): both fidelities keep c coordinates per joint."""
-        return x.reshape(self.kin.n_joints, -1, 3)
-
-    def _hessian(
-        self, s: _State, S_F: np.ndarray, S_PF: np.ndarray, torque: np.ndarray
-    ) -> np.ndarray:
-        """The upper triangle of ∂²U/∂q², assembled from rank-3 blocks.
+    def _hessian(self, s: _State, free: np.ndarray) -> np.ndarray:
+        """The upper triangle of ∂²U/∂q² on the coordinates `free`, from rank-3 blocks.
 
         A rotation q_a turns everything distal of it about (ω_a, r_a). For a ≤ d (a proximal
         or earlier in the same joint), with d at joint j:
@@ -203,23 +201,22 @@ class QuasiStaticModel:
           W_d = Σ_k [μ_k]× G_k [p_k − r_j]×·ω_d,  G_k = ∂B/∂p at magnet k.
         V comes from the lever arms and μ turning in a fixed load, W from the field seen by
         the moved magnets (exact when G is constant; ∂G/∂p is not available).
+        Only that triangle is filled: the Cholesky and eigensolver read no other.
         """
         frames = s.frames
-        eye = np.eye(3)
-        A = S_PF - frames.joint[:, :, None] * S_F[:, None, :]
-        D = np.outer(s.B.sum(axis=0), s.moment)
-        trace = A[:, 0, 0] + A[:, 1, 1] + A[:, 2, 2] + (D[0, 0] + D[1, 1] + D[2, 2])
-        V_map = A + (D - skew(torque)) - trace[:, None, None] * eye
-        mu_G = skew(s.moment) @ s.dBdp  # (M, 3, 3)
-        W_map = (mu_G @ skew(frames.magnet)).sum(axis=0) - mu_G.sum(axis=0) @ skew(frames.joint)
-        omega = self._per_joint(frames.axis)
-        W = (omega @ W_map.transpose(0, 2, 1)).reshape(-1, 3)
-        W_minus_V = (omega @ (W_map - V_map).transpose(0, 2, 1)).reshape(-1, 3)
-        # On and above the diagonal ω_a·(W − V)_d + W_a·ω_d is one (n × 6)(6 × n) product.
-        # Only that triangle is filled correctly: the Cholesky and eigensolver read no other.
-        H = np.hstack([frames.axis, W]) @ np.hstack([W_minus_V, frames.axis]).T
-        H[self._diagonal] += self.kin.stiffness
-        return H
+        return kernels().hessian(
+            free,
+            self.kin.stiffness,
+            self.kin.dof_joint,
+            frames.axis,
+            frames.joint,
+            frames.magnet,
+            s.moment,
+            s.B,
+            s.dBdp,
+            s.lever,
+            s.torque,
+        )
 
     # --- the solver ------------------------------------------------------------------------
 
@@ -235,13 +232,12 @@ class QuasiStaticModel:
         converged = False
         iterations = 0
         while True:
-            grad, *distal = self._gradient(state)
-            residual = self._kkt_residual(state.q, grad)
+            residual = self._kkt_residual(state.q, state.gradient)
             converged = residual <= self.tolerance
             if converged or iterations == self.max_iterations:
                 break
-            step = self._newton_step(state, grad, distal, residual, iterations)
-            accepted = self._line_search(state, grad, step, field)
+            step = self._newton_step(state, residual, iterations)
+            accepted = self._line_search(state, step, field)
             if accepted is None:  # no descent left along the step: report, do not hide
                 break
             state = accepted
@@ -255,14 +251,7 @@ class QuasiStaticModel:
         projected = np.clip(q - grad / self.kin.stiffness, -self._bound, self._bound)
         return float(np.max(np.abs(q - projected)))
 
-    def _newton_step(
-        self,
-        state: _State,
-        grad: np.ndarray,
-        distal: list[np.ndarray],
-        residual: float,
-        iteration: int,
-    ) -> np.ndarray:
+    def _newton_step(self, state: _State, residual: float, iteration: int) -> np.ndarray:
         """Newton step on the free coordinates; those at a stop and pushed into it stay there.
 
         "At a stop" is within min(residual, 1e-3·limit) of it (Bertsekas' ε-active set), so
@@ -274,7 +263,7 @@ class QuasiStaticModel:
         descent step. That saves one Hessian and one factorisation per warm solve, and the
         next, fresh, Newton step restores the quadratic convergence.
         """
-        q = state.q
+        q, grad = state.q, state.gradient
         near = self._bound - np.abs(q) <= min(residual, 1e-3 * self._stop_scale)
         free = ~(near & (grad * np.sign(q) < 0))
         # The fixed ones take the elastic-scaled gradient step, which the projection turns
@@ -282,22 +271,21 @@ class QuasiStaticModel:
         step = -grad / self.kin.stiffness
         stored = self._factor
         if iteration == 0 and stored is not None and np.array_equal(stored[0], free):
-            step[free] = -dpotrs(stored[1], grad[free], lower=False)[0]
+            step[free] = -dpotrs(stored[1], grad[free], lower=True)[0]
             return step
-        H = self._hessian(state, *distal)
-        H_free = H if free.all() else H[free][:, free]
-        factor, info = dpotrf(H_free, lower=False, clean=False)
+        H = self._hessian(state, np.flatnonzero(free))
+        # The upper triangle of C-ordered H is the lower one of its Fortran-ordered transpose,
+        # which LAPACK takes without a transposing copy (and factors ~25% faster).
+        factor, info = dpotrf(H.T, lower=True, clean=False)
         if info == 0:
             self._factor = (free, factor)
-            step[free] = -dpotrs(factor, grad[free], lower=False)[0]
+            step[free] = -dpotrs(factor, grad[free], lower=True)[0]
         else:
             self._factor = None
-            step[free] = _escape_step(H_free, grad[free], self._stop_scale)
+            step[free] = _escape_step(H, grad[free], self._stop_scale)
         return step
 
-    def _line_search(
-        self, state: _State, grad: np.ndarray, step: np.ndarray, field: Field
-    ) -> _State | None:
+    def _line_search(self, state: _State, step: np.ndarray, field: Field) -> _State | None:
         """Armijo backtracking along the projected arc P(q + t·step)."""
         t = 1.0
         while t >= MIN_STEP:
@@ -305,7 +293,7 @@ class QuasiStaticModel:
             trial = self._state(q, field)
             # The energy's own rounding would reject the last, tiny Newton steps.
             slack = ENERGY_ROUNDING * abs(state.energy)
-            if trial.energy <= state.energy + ARMIJO * np.dot(grad, q - state.q) + slack:
+            if trial.energy <= state.energy + ARMIJO * np.dot(state.gradient, q - state.q) + slack:
                 return trial
             t *= 0.5
         return None
@@ -346,11 +334,6 @@ def _escape_step(H: np.ndarray, grad: np.ndarray, scale: float) -> np.ndarray:
     shifted, _ = dpotrf(H + shift * np.eye(len(H)), lower=False, clean=False)
     v = vector[:, 0] * scale / np.abs(vector[:, 0]).max()
     return -dpotrs(shifted, grad, lower=False)[0] - np.copysign(1.0, v @ grad) * v
-
-
-def _distal_sum(x: np.ndarray) -> np.ndarray:
-    """Row j = Σ_{i ≥ j} x_i: link i + 1 lies beyond joint j exactly when i ≥ j."""
-    return np.cumsum(x[::-1], axis=0)[::-1]
 
 
 def _evaluate_field(field: Field, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

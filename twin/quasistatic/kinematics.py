@@ -252,15 +252,6 @@ def skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b over the last axis (b may be one vector); np.cross costs ~3× more here."""
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
 def spatial_jacobian(kin: Kinematics, q: np.ndarray) -> np.ndarray:
     """Eqs. 17–22: the (6, n) spatial manipulator Jacobian, columns ξ' = Ad(T_d)·ξ_d.
 

@@ -1,0 +1,280 @@
+"""Compiled kernels of the equilibrium solve: the chain, its load and the Hessian, per iterate.
+
+A solve evaluates the chain 4–8 times on 2N = 42 joints, where numpy's per-call overhead on
+(42, 3) arrays cost more than the arithmetic: ~120 µs per configuration for forward
+kinematics and the gradient, ~65 µs per Hessian, against a few µs compiled. The numpy
+`kinematics.forward` stays the readable reference (its Hillis–Steele scan reassociates the
+products, so the two agree to rounding); the tests compare the solver's gradient with it.
+
+The products are accumulated in the same order as the numpy code they replace (link by link
+from the base, distal sums from the tip), so the solver's iterates agree to rounding.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from twin.quasistatic.kinematics import ALPHA, BETA, GAMMA
+
+
+def _frames_kernel(
+    q: np.ndarray,
+    dof_joint: np.ndarray,
+    dof_slot: np.ndarray,
+    base_rotation: np.ndarray,
+    base_position: np.ndarray,
+    reach: np.ndarray,
+    link_com: np.ndarray,
+    magnet_offset: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Eqs. 15–16 as `kinematics.forward`: rotation (2N + 1, 3, 3), link origins
+    (2N + 1, 3; origin j + 1 is joint j), hinge axes (n, 3), COMs (2N + 1, 3), magnets (M, 3)."""
+    n_joints = reach.shape[0]
+    angles = np.zeros((n_joints, 3))  # the planar fidelity leaves the other two at 0
+    for d in range(q.shape[0]):
+        angles[dof_joint[d], dof_slot[d]] = q[d]
+    rotation = np.empty((n_joints + 1, 3, 3))
+    origin = np.empty((n_joints + 1, 3))
+    axes = np.empty((n_joints, 3, 3))  # (joint, slot, xyz), as `_hinge_axes`
+    rotation[0] = base_rotation
+    origin[0] = base_position
+    R = np.empty((3, 3))
+    for j in range(n_joints):
+        cb, cg, ca = np.cos(angles[j, 0]), np.cos(angles[j, 1]), np.cos(angles[j, 2])
+        sb, sg, sa = np.sin(angles[j, 0]), np.sin(angles[j, 1]), np.sin(angles[j, 2])
+        # Eq. 15, R = Ry(β)·Rz(γ)·Rx(α), as `kinematics.joint_rotations`.
+        R[0, 0] = cb * cg
+        R[0, 1] = sa * sb - ca * (cb * sg)
+        R[0, 2] = ca * sb + sa * (cb * sg)
+        R[1, 0] = sg
+        R[1, 1] = ca * cg
+        R[1, 2] = -sa * cg
+        R[2, 0] = -sb * cg
+        R[2, 1] = sa * cb + ca * (sb * sg)
+        R[2, 2] = ca * cb - sa * (sb * sg)
+        before = rotation[j]
+        after = rotation[j + 1]
+        for a in range(3):
+            for b in range(3):
+                after[a, b] = (
+                    before[a, 0] * R[0, b] + before[a, 1] * R[1, b] + before[a, 2] * R[2, b]
+                )
+        for a in range(3):
+            origin[j + 1, a] = origin[j, a] + before[a, 0] * reach[j]
+            axes[j, BETA, a] = before[a, 1]
+            axes[j, GAMMA, a] = before[a, 0] * sb + before[a, 2] * cb
+            axes[j, ALPHA, a] = after[a, 0]
+    axis = np.empty((q.shape[0], 3))
+    for d in range(q.shape[0]):
+        axis[d] = axes[dof_joint[d], dof_slot[d]]
+    com = np.empty((n_joints + 1, 3))
+    for j in range(n_joints + 1):
+        for a in range(3):
+            com[j, a] = origin[j, a] + rotation[j, a, 0] * link_com[j]
+    magnet = np.empty((magnet_offset.shape[0], 3))
+    for k in range(magnet_offset.shape[0]):
+        for a in range(3):
+            magnet[k, a] = origin[n_joints, a] + magnet_offset[k] * rotation[n_joints, a, 0]
+    return rotation, origin, axis, com, magnet
+
+
+def _load_kernel(
+    q: np.ndarray,
+    stiffness: np.ndarray,
+    dof_joint: np.ndarray,
+    axis: np.ndarray,
+    joint: np.ndarray,
+    com: np.ndarray,
+    magnet: np.ndarray,
+    link_weight: np.ndarray,
+    magnet_weight: np.ndarray,
+    moment: np.ndarray,
+    B: np.ndarray,
+    dBdp: np.ndarray,
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """U, ∂U/∂q (n,), and for the Hessian A_j = Σ_distal (p_b − r_j)⊗F_b (2N, 3, 3) and
+    the magnet torque T = Σ μ × B_k (3,).
+
+    One backward sweep from the tip carries the net force, moment about the origin and
+    Σ p⊗F of everything beyond each joint (see `QuasiStaticModel._gradient`).
+    """
+    n_joints = link_weight.shape[0]
+    n_magnets = magnet.shape[0]
+    B_sum = np.zeros(3)
+    for k in range(n_magnets):
+        for a in range(3):
+            B_sum[a] += B[k, a]
+    energy = 0.0
+    for d in range(q.shape[0]):
+        energy += 0.5 * stiffness[d] * q[d] * q[d]
+    for i in range(n_joints):
+        for a in range(3):
+            energy -= link_weight[i, a] * com[i + 1, a]
+    for k in range(n_magnets):
+        for a in range(3):
+            energy -= magnet_weight[a] * magnet[k, a]
+    for a in range(3):
+        energy -= moment[a] * B_sum[a]
+    torque = np.empty(3)
+    torque[0] = moment[1] * B_sum[2] - moment[2] * B_sum[1]
+    torque[1] = moment[2] * B_sum[0] - moment[0] * B_sum[2]
+    torque[2] = moment[0] * B_sum[1] - moment[1] * B_sum[0]
+    # The magnets ride on the last link: their force (∂B/∂p)ᵀμ + weight, moment and p⊗F.
+    tip_force = np.zeros(3)
+    tip_moment = torque.copy()
+    tip_pf = np.zeros((3, 3))
+    f = np.empty(3)
+    for k in range(n_magnets):
+        for b in range(3):
+            f[b] = magnet_weight[b]
+            for a in range(3):
+                f[b] += moment[a] * dBdp[k, a, b]
+        p = magnet[k]
+        tip_force += f
+        tip_moment[0] += p[1] * f[2] - p[2] * f[1]
+        tip_moment[1] += p[2] * f[0] - p[0] * f[2]
+        tip_moment[2] += p[0] * f[1] - p[1] * f[0]
+        for a in range(3):
+            for b in range(3):
+                tip_pf[a, b] += p[a] * f[b]
+    A = np.empty((n_joints, 3, 3))
+    about_joint = np.empty((n_joints, 3))
+    force = np.zeros(3)
+    moment_sum = np.zeros(3)
+    pf = np.zeros((3, 3))
+    for j in range(n_joints - 1, -1, -1):
+        w = link_weight[j]
+        p = com[j + 1]
+        force += w
+        moment_sum[0] += p[1] * w[2] - p[2] * w[1]
+        moment_sum[1] += p[2] * w[0] - p[0] * w[2]
+        moment_sum[2] += p[0] * w[1] - p[1] * w[0]
+        for a in range(3):
+            for b in range(3):
+                pf[a, b] += p[a] * w[b]
+        if j == n_joints - 1:
+            force += tip_force
+            moment_sum += tip_moment
+            pf += tip_pf
+        r = joint[j]
+        about_joint[j, 0] = moment_sum[0] - (r[1] * force[2] - r[2] * force[1])
+        about_joint[j, 1] = moment_sum[1] - (r[2] * force[0] - r[0] * force[2])
+        about_joint[j, 2] = moment_sum[2] - (r[0] * force[1] - r[1] * force[0])
+        for a in range(3):
+            for b in range(3):
+                A[j, a, b] = pf[a, b] - r[a] * force[b]
+    gradient = np.empty(q.shape[0])
+    for d in range(q.shape[0]):
+        j = dof_joint[d]
+        load = axis[d, 0] * about_joint[j, 0] + axis[d, 1] * about_joint[j, 1]
+        gradient[d] = stiffness[d] * q[d] - (load + axis[d, 2] * about_joint[j, 2])
+    return energy, gradient, A, torque
+
+
+def _hessian_kernel(
+    free: np.ndarray,
+    stiffness: np.ndarray,
+    dof_joint: np.ndarray,
+    axis: np.ndarray,
+    joint: np.ndarray,
+    magnet: np.ndarray,
+    moment: np.ndarray,
+    B: np.ndarray,
+    dBdp: np.ndarray,
+    A: np.ndarray,
+    torque: np.ndarray,
+) -> np.ndarray:
+    """The upper triangle of ∂²U/∂q² on the coordinates `free` (m,), as an (m, m) array.
+
+    The formula is `QuasiStaticModel._hessian`'s: H_ad = k_d δ_ad + ω_a·(W − V)_d + W_a·ω_d
+    for a ≤ d, with the per-joint maps V_j, W_j applied once per coordinate.
+    """
+    n_joints = A.shape[0]
+    D = np.zeros((3, 3))  # Σ_k B_k ⊗ μ
+    for k in range(B.shape[0]):
+        for a in range(3):
+            for b in range(3):
+                D[a, b] += B[k, a] * moment[b]
+    trace_D = D[0, 0] + D[1, 1] + D[2, 2]
+    # [μ]× G_k summed, and summed after [p_k]×: W_j = Σ [μ]× G_k [p_k − r_j]×.
+    mu_G = np.empty((3, 3))
+    mu_G_sum = np.zeros((3, 3))
+    mu_G_p = np.zeros((3, 3))
+    for k in range(B.shape[0]):
+        for b in range(3):
+            mu_G[0, b] = moment[1] * dBdp[k, 2, b] - moment[2] * dBdp[k, 1, b]
+            mu_G[1, b] = moment[2] * dBdp[k, 0, b] - moment[0] * dBdp[k, 2, b]
+            mu_G[2, b] = moment[0] * dBdp[k, 1, b] - moment[1] * dBdp[k, 0, b]
+        p = magnet[k]
+        for a in range(3):
+            mu_G_sum[a] += mu_G[a]
+            # row a of mu_G·[p]×: [p]× has columns (0, p2, −p1), (−p2, 0, p0), (p1, −p0, 0)
+            mu_G_p[a, 0] += mu_G[a, 1] * p[2] - mu_G[a, 2] * p[1]
+            mu_G_p[a, 1] += mu_G[a, 2] * p[0] - mu_G[a, 0] * p[2]
+            mu_G_p[a, 2] += mu_G[a, 0] * p[1] - mu_G[a, 1] * p[0]
+    W_map = np.empty((n_joints, 3, 3))
+    WV_map = np.empty((n_joints, 3, 3))  # W_j − V_j
+    for j in range(n_joints):
+        r = joint[j]
+        trace = A[j, 0, 0] + A[j, 1, 1] + A[j, 2, 2] + trace_D
+        for a in range(3):
+            W_map[j, a, 0] = mu_G_p[a, 0] - (mu_G_sum[a, 1] * r[2] - mu_G_sum[a, 2] * r[1])
+            W_map[j, a, 1] = mu_G_p[a, 1] - (mu_G_sum[a, 2] * r[0] - mu_G_sum[a, 0] * r[2])
+            W_map[j, a, 2] = mu_G_p[a, 2] - (mu_G_sum[a, 0] * r[1] - mu_G_sum[a, 1] * r[0])
+            for b in range(3):
+                WV_map[j, a, b] = W_map[j, a, b] - (A[j, a, b] + D[a, b])
+            WV_map[j, a, a] += trace
+        # V_j has −[T]×; W − V has +[T]×.
+        WV_map[j, 0, 1] -= torque[2]
+        WV_map[j, 0, 2] += torque[1]
+        WV_map[j, 1, 0] += torque[2]
+        WV_map[j, 1, 2] -= torque[0]
+        WV_map[j, 2, 0] -= torque[1]
+        WV_map[j, 2, 1] += torque[0]
+    m = free.shape[0]
+    left = np.empty((m, 6))  # (ω_a, W_a)
+    right = np.empty((6, m))  # ((W − V)_d, ω_d), by columns so that rows of H vectorise
+    for i in range(m):
+        d = free[i]
+        j = dof_joint[d]
+        w = axis[d]
+        for a in range(3):
+            left[i, a] = w[a]
+            right[3 + a, i] = w[a]
+            left[i, 3 + a] = W_map[j, a, 0] * w[0] + W_map[j, a, 1] * w[1] + W_map[j, a, 2] * w[2]
+            right[a, i] = WV_map[j, a, 0] * w[0] + WV_map[j, a, 1] * w[1] + WV_map[j, a, 2] * w[2]
+    H = np.empty((m, m))
+    for i in range(m):
+        l0, l1, l2, l3, l4, l5 = left[i]
+        for c in range(i, m):
+            H[i, c] = (
+                l0 * right[0, c]
+                + l1 * right[1, c]
+                + l2 * right[2, c]
+                + l3 * right[3, c]
+                + l4 * right[4, c]
+                + l5 * right[5, c]
+            )
+        H[i, i] += stiffness[free[i]]
+    return H
+
+
+class _Kernels(NamedTuple):
+    frames: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+    load: Callable[..., tuple[float, np.ndarray, np.ndarray, np.ndarray]]
+    hessian: Callable[..., np.ndarray]
+
+
+@functools.cache
+def kernels() -> _Kernels:
+    """Compiled on first use, not at import, as `twin.field.fitted._kernels` (importing numba
+    alone takes ~0.2 s). `cache=True` keeps the machine code in __pycache__: the first
+    process after an edit compiles (~5.5 s), later ones load it (~0.3 s)."""
+    import numba
+
+    jit = numba.njit(cache=True)
+    return _Kernels(jit(_frames_kernel), jit(_load_kernel), jit(_hessian_kernel))
