@@ -10,7 +10,6 @@ from twin.field import (
     check_moments,
     currents_for_field,
     magnet_wrench,
-    wrench_about,
 )
 from twin.field.biot_savart import pair_filaments
 
@@ -120,14 +119,13 @@ def test_body_wrench_is_minus_the_slope_of_the_energy_under_rigid_rotation(coils
 
     b, g = truth.field_and_gradient(centre + arms, currents)
     forces, torques = magnet_wrench(b, g, moments)
-    total_force, total_torque = wrench_about(centre, centre + arms, forces, torques)
+    total_torque = (torques + np.cross(arms, forces)).sum(axis=0)  # about the centre
     h = 1e-5
     for axis in np.eye(3):
         slope = (
             energy(Rotation.from_rotvec(h * axis)) - energy(Rotation.from_rotvec(-h * axis))
         ) / (2 * h)
         assert abs(total_torque @ axis + slope) <= 1e-5 * np.linalg.norm(total_torque)
-    np.testing.assert_allclose(total_force, forces.sum(axis=0))
 
 
 @pytest.mark.parametrize(

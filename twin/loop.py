@@ -182,9 +182,11 @@ class SimLoop:
 
     def _tick(self) -> Sample | None:
         sample = None
-        for sensor in self.sensors:
-            if self._step % self._sensor_steps[sensor.name] == 0:
-                self._measurements[sensor.name] = sensor.measure(self.plant.state())
+        due = [s for s in self.sensors if self._step % self._sensor_steps[s.name] == 0]
+        if due:
+            truth = self.plant.state()
+            for sensor in due:
+                self._measurements[sensor.name] = sensor.measure(truth)
         if self._step % self._control_steps == 0:
             sample = self._control()
         self.plant.step()

@@ -12,7 +12,7 @@ from twin.field.coils import CoilPair, CoilSystem, load_coils
 from twin.field.fitted import FittedField
 from twin.field.inverse import InverseResult, currents_for_field
 from twin.field.source import FieldSource
-from twin.field.wrench import check_moments, magnet_wrench, wrench_about
+from twin.field.wrench import check_moments, magnet_wrench
 
 __all__ = [
     "BiotSavartField",
@@ -26,5 +26,4 @@ __all__ = [
     "load_calibration",
     "load_coils",
     "magnet_wrench",
-    "wrench_about",
 ]

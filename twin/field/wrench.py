@@ -2,8 +2,7 @@
 
 τ = μ × B and F = (μ·∇)B (paper Sec. III-B; in the curl-free coil field (μ·∇)B = ∇(μ·B)).
 Each physics step the plant evaluates the field model once for all magnets as one batch,
-then calls `magnet_wrench`, and applies the result per magnet or, for magnets fixed to one
-body, as `wrench_about` the point where the simulator applies a body's wrench.
+then calls `magnet_wrench` and applies the result to each magnet's own body.
 """
 
 from __future__ import annotations
@@ -37,14 +36,6 @@ def magnet_wrench(
     B (n, 3) T and its gradient dBdp (n, 3, 3) T/m (dBdp[k, i, j] = ∂B_i/∂p_j) there."""
     forces = (dBdp @ moments[:, :, None])[:, :, 0]  # F_i = Σ_j μ_j ∂B_i/∂p_j
     return forces, _cross(moments, B)
-
-
-def wrench_about(
-    point: np.ndarray, positions: np.ndarray, forces: np.ndarray, torques: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The magnets' total force (3,) and torque (3,) about `point`, for magnets on one body."""
-    moment_of_forces = _cross(positions - point, forces)
-    return forces.sum(axis=0), (torques + moment_of_forces).sum(axis=0)
 
 
 _NEXT = np.array([1, 2, 0])
