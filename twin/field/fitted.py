@@ -80,7 +80,9 @@ class FittedField:
         return out[:, :3], out[:, 3:].reshape(-1, 3, 3)
 
     def _points(self, points: np.ndarray) -> np.ndarray:
-        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        p = np.asarray(points, dtype=float)
+        if p.ndim != 2:  # reshape costs a view even when the shape is right
+            p = p.reshape(-1, 3)
         if self.strict:
             self._check_inside(p)
         return p

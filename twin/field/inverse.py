@@ -34,18 +34,18 @@ def currents_for_field(
     model: FieldSource, B_wanted: np.ndarray, p: np.ndarray, limits: np.ndarray
 ) -> InverseResult:
     """Currents (3,) that make the field B_wanted (3,) T at the point p (3,) m."""
-    b = np.asarray(B_wanted, dtype=float).reshape(3)
-    point = np.asarray(p, dtype=float).reshape(1, 3)
+    # Plain asarray and [None], not reshape: this runs every control step, at ~3 µs in all.
+    b, point = np.asarray(B_wanted, dtype=float), np.asarray(p, dtype=float)
     # β (3, 3): column j is the field per A of pair j; NaN in, NaN out, caught in the solve.
-    beta = model.unit_field(point)[0]
-    status, currents, load = _compiled_solve()(beta, b, point[0], limits)
+    beta = model.unit_field(point[None])[0]
+    status, currents, load = _compiled_solve()(beta, b, point, limits)
     if status == NOT_FINITE:
         for name, v in (("wanted field B (T)", B_wanted), ("position p (m)", p)):
             values = np.asarray(v).ravel().tolist()
             if not all(map(math.isfinite, values)):
                 raise TwinError(f"{name} must be 3 finite numbers, got {values}")
     if status != FINITE:
-        raise TwinError(f"the pairs' fields are parallel at p = {point[0]} m — no inverse there")
+        raise TwinError(f"the pairs' fields are parallel at p = {point} m — no inverse there")
     if load <= 1.0:
         return InverseResult(currents, False, 1.0)
     return InverseResult(currents / load, True, 1.0 / load)
