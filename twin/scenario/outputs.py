@@ -24,6 +24,8 @@ COLUMNS = [
     *(f"B_tip_{a}_mT" for a in "xyz"),
     *(f"plant_tip_{a}_mm" for a in "xyz"),
     *(f"model_tip_{a}_mm" for a in "xyz"),
+    *(f"plant_tip_theta_{a}_deg" for a in "yz"),
+    *(f"model_tip_theta_{a}_deg" for a in "yz"),
     "shape_error_mm",
     "stop_ratio",
     "saturated",
@@ -31,7 +33,9 @@ COLUMNS = [
 
 
 def write_timeseries(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+    """One row per control tick; tip angles are θ_y, θ_z in the base frame (paper IV-B-3)."""
     _, shape = errors(samples, scenario) if samples else (None, [])
+    rotation = mount_rotation(scenario.configuration)
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(COLUMNS)
@@ -43,7 +47,9 @@ def write_timeseries(path: Path, samples: list[Sample], scenario: Scenario) -> N
                 *(f"{v * MM:.6g}" for v in s.command.field),
                 *(f"{v * MM:.6g}" for v in s.truth.field_at_tip),
                 *(f"{v * MM:.6g}" for v in s.truth.tip_position),
-                *(f"{v * MM:.6g}" for v in s.estimate.tip_position),
+                *(f"{v * MM:.6g}" for v in model_of(s).tip_position),
+                *(f"{v:.6g}" for v in np.degrees(tip_angles(s.truth.tip_rotation, rotation))),
+                *(f"{v:.6g}" for v in np.degrees(tip_angles(model_of(s).tip_rotation, rotation))),
                 f"{dd * MM:.6g}",
                 f"{s.truth.stop_ratio:.5f}",
                 int(s.command.saturated),
