@@ -198,3 +198,17 @@ def test_bad_inputs_are_twin_errors() -> None:
         model.solve(uniform_field(np.array([np.nan, 0.0, 0.0])))
     with pytest.raises(TwinError, match="symmetric and traceless"):
         linear_field(np.zeros(3), np.eye(3))
+
+
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_a_field_reversed_against_the_dipoles_still_reaches_a_kkt_point(fidelity) -> None:
+    """The straight tube in a field pointing back along it is an energy maximum: the Hessian
+    is indefinite there, so the solver must leave it along negative curvature (the dense
+    fallback behind the structured Newton solve) and still end at a limited minimum."""
+    model = QuasiStaticModel(CHAIN, fidelity, "vertical")
+    reversed_field = model.kin.base_rotation @ np.array([-0.02, 1e-4, 2e-4])
+    result = model.solve(uniform_field(reversed_field))
+    assert result.converged and result.kkt_residual <= model.tolerance
+    tip_axis = result.tip_rotation[:, 0]
+    assert tip_axis @ (model.kin.base_rotation[:, 0]) < np.cos(np.radians(20))  # it bent away
+    assert np.abs(result.on_stop).sum() > 0

@@ -16,8 +16,11 @@ with the earlier numpy gradient at ~120 µs per evaluation): L-BFGS-B with the a
 gradient needed 47–151 evaluations (16–47 ms), and still 13–67 (5–24 ms) with the
 coordinates scaled by √k; fsolve on the KKT residual with a finite-difference Jacobian ~140
 evaluations (~20 ms). Newton converges in 3–6 iterations from the straight tube and 1–3
-warm, each one O(n) gradient, one O(n²) Hessian and one ≤126×126 Cholesky (~0.1 ms in all,
-~40 µs of it the Cholesky). The active set changes freely through the projection, so one
+warm, each one O(n) gradient and one O(n) factorisation of the Hessian (~10 µs; a dense
+≤126×126 Cholesky took ~50 µs): on a serial chain the Hessian is diagonal plus rank 6
+above the diagonal (semi-separable), and so is its LDLᵀ factor, which one compiled sweep
+along the chain computes (`_factorise`). The dense Hessian is built only where that sweep
+meets a non-positive pivot. The active set changes freely through the projection, so one
 iteration can put dozens of joints on their stops. Where the load makes the tube unstable
 (the Hessian is indefinite) the step also follows the most negative curvature, so the
 solver does not stall on a saddle.
@@ -32,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import eigh
@@ -77,9 +81,9 @@ class Equilibrium:
     energy: float  # J
 
 
-@dataclass(frozen=True)
-class _State:
-    """Everything known at one configuration after one FK and one field evaluation."""
+class _State(NamedTuple):
+    """Everything known at one configuration after one FK and one field evaluation (a tuple:
+    one is built per trial point, where a frozen dataclass costs ~1 µs more)."""
 
     q: np.ndarray
     frames: Frames
@@ -123,8 +127,8 @@ class QuasiStaticModel:
         self._stop_scale = float(kin.limit[kin.primary].min())
         self._all = np.arange(kin.n_dof)
         self._warm = np.zeros(kin.n_dof)
-        # (free set, lower Cholesky factor of its Hessian) from the last Newton step.
-        self._factor: tuple[np.ndarray, np.ndarray] | None = None
+        # (free indices, then p, d, right of the LDLᵀ of their Hessian) from the last step.
+        self._factor: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def n_dof(self) -> int:
@@ -201,10 +205,21 @@ class QuasiStaticModel:
           W_d = Σ_k [μ_k]× G_k [p_k − r_j]×·ω_d,  G_k = ∂B/∂p at magnet k.
         V comes from the lever arms and μ turning in a fixed load, W from the field seen by
         the moved magnets (exact when G is constant; ∂G/∂p is not available).
-        Only that triangle is filled: the Cholesky and eigensolver read no other.
+        Only that triangle is filled: the eigensolver reads no other.
+        """
+        left, right = self._factorise(s, free)[:2]
+        return kernels().hessian(self.kin.stiffness[free], left, right)
+
+    def _factorise(
+        self, s: _State, free: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """The Hessian's generators on `free` and its O(m) LDLᵀ (`kernels._factor_kernel`).
+
+        H_ad = k_d δ_ad + left_a·right_d for a ≤ d: H is semi-separable (diagonal plus rank
+        6 above it), so it factors and solves in O(m) instead of a dense Cholesky's O(m³).
         """
         frames = s.frames
-        return kernels().hessian(
+        return kernels().factor(
             free,
             self.kin.stiffness,
             self.kin.dof_joint,
@@ -248,8 +263,7 @@ class QuasiStaticModel:
 
     def _kkt_residual(self, q: np.ndarray, grad: np.ndarray) -> float:
         """max |q − P(q − g/k)|: zero exactly at a KKT point of the box problem (rad)."""
-        projected = np.clip(q - grad / self.kin.stiffness, -self._bound, self._bound)
-        return float(np.max(np.abs(q - projected)))
+        return kernels().kkt(q, grad, self.kin.stiffness, self._bound)
 
     def _newton_step(self, state: _State, residual: float, iteration: int) -> np.ndarray:
         """Newton step on the free coordinates; those at a stop and pushed into it stay there.
@@ -257,31 +271,34 @@ class QuasiStaticModel:
         "At a stop" is within min(residual, 1e-3·limit) of it (Bertsekas' ε-active set), so
         a coordinate creeping towards its stop is fixed before it zigzags.
 
-        The first step of a warm start reuses the Cholesky factor of the previous solve's
+        The first step of a warm start reuses the LDLᵀ factor of the previous solve's
         last step when the same coordinates are free: between control steps the field, and
         so the Hessian, changes little, and a stale positive definite Hessian still gives a
         descent step. That saves one Hessian and one factorisation per warm solve, and the
         next, fresh, Newton step restores the quadratic convergence.
         """
-        q, grad = state.q, state.gradient
-        near = self._bound - np.abs(q) <= min(residual, 1e-3 * self._stop_scale)
-        free = ~(near & (grad * np.sign(q) < 0))
-        # The fixed ones take the elastic-scaled gradient step, which the projection turns
-        # into "go onto the stop" (Bertsekas' diagonal block for the ε-active set).
-        step = -grad / self.kin.stiffness
+        grad = state.gradient
+        # The fixed ones take the elastic-scaled gradient step −g/k, which the projection
+        # turns into "go onto the stop" (Bertsekas' diagonal block for the ε-active set).
+        compiled = kernels()
+        free, step = compiled.active(
+            state.q,
+            grad,
+            self.kin.stiffness,
+            self._bound,
+            min(residual, 1e-3 * self._stop_scale),
+        )
         stored = self._factor
         if iteration == 0 and stored is not None and np.array_equal(stored[0], free):
-            step[free] = -dpotrs(stored[1], grad[free], lower=True)[0]
+            step[free] = -compiled.solve(*stored[1:], grad[free])
             return step
-        H = self._hessian(state, np.flatnonzero(free))
-        # The upper triangle of C-ordered H is the lower one of its Fortran-ordered transpose,
-        # which LAPACK takes without a transposing copy (and factors ~25% faster).
-        factor, info = dpotrf(H.T, lower=True, clean=False)
-        if info == 0:
-            self._factor = (free, factor)
-            step[free] = -dpotrs(factor, grad[free], lower=True)[0]
+        left, right, p, d, definite = self._factorise(state, free)
+        if definite:
+            self._factor = (free, p, d, right)
+            step[free] = -compiled.solve(p, d, right, grad[free])
         else:
             self._factor = None
+            H = compiled.hessian(self.kin.stiffness[free], left, right)
             step[free] = _escape_step(H, grad[free], self._stop_scale)
         return step
 
@@ -346,6 +363,6 @@ def _evaluate_field(field: Field, points: np.ndarray) -> tuple[np.ndarray, np.nd
             f"field returned B {B.shape} and dBdp {dBdp.shape} for {n} points; "
             f"expected ({n}, 3) and ({n}, 3, 3)"
         )
-    if not (np.isfinite(B).all() and np.isfinite(dBdp).all()):
+    if not kernels().finite(B, dBdp):
         raise TwinError(f"field returned a non-finite value at the magnets {points.tolist()}")
     return B, dBdp

@@ -20,6 +20,8 @@ import numpy as np
 
 from twin.quasistatic.kinematics import ALPHA, BETA, GAMMA
 
+RANK = 6  # the Hessian's generators: (ω, W·ω) on the left, ((W − V)·ω, ω) on the right
+
 
 def _frames_kernel(
     q: np.ndarray,
@@ -175,7 +177,7 @@ def _load_kernel(
     return energy, gradient, A, torque
 
 
-def _hessian_kernel(
+def _factor_kernel(
     free: np.ndarray,
     stiffness: np.ndarray,
     dof_joint: np.ndarray,
@@ -187,11 +189,16 @@ def _hessian_kernel(
     dBdp: np.ndarray,
     A: np.ndarray,
     torque: np.ndarray,
-) -> np.ndarray:
-    """The upper triangle of ∂²U/∂q² on the coordinates `free` (m,), as an (m, m) array.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """∂²U/∂q² on the coordinates `free` (m,) and its LDLᵀ factor, in O(m r²), r = 6.
 
-    The formula is `QuasiStaticModel._hessian`'s: H_ad = k_d δ_ad + ω_a·(W − V)_d + W_a·ω_d
-    for a ≤ d, with the per-joint maps V_j, W_j applied once per coordinate.
+    The generators left, right (m, 6) give H_ac = k_a δ_ac + left_a·right_c for a ≤ c (in
+    `free`'s order), by `QuasiStaticModel._hessian`'s formula H_ad = k_d δ_ad +
+    ω_a·(W − V)_d + W_a·ω_d, with the per-joint maps V_j, W_j applied once per coordinate.
+    So H is semi-separable and so is its factor: with u = left, v = right rows,
+    L_ci = v_c·p_i for c > i, P = Σ_{k<i} d_k p_k p_kᵀ, d_i = H_ii − v_i·P v_i and
+    p_i = (u_i − P v_i)/d_i. Returns (left, right, p (m, 6), d (m,), whether every pivot
+    is positive, i.e. H is positive definite); left and right are complete either way.
     """
     n_joints = A.shape[0]
     D = np.zeros((3, 3))  # Σ_k B_k ⊗ μ
@@ -209,13 +216,13 @@ def _hessian_kernel(
             mu_G[0, b] = moment[1] * dBdp[k, 2, b] - moment[2] * dBdp[k, 1, b]
             mu_G[1, b] = moment[2] * dBdp[k, 0, b] - moment[0] * dBdp[k, 2, b]
             mu_G[2, b] = moment[0] * dBdp[k, 1, b] - moment[1] * dBdp[k, 0, b]
-        p = magnet[k]
+        position = magnet[k]
         for a in range(3):
             mu_G_sum[a] += mu_G[a]
             # row a of mu_G·[p]×: [p]× has columns (0, p2, −p1), (−p2, 0, p0), (p1, −p0, 0)
-            mu_G_p[a, 0] += mu_G[a, 1] * p[2] - mu_G[a, 2] * p[1]
-            mu_G_p[a, 1] += mu_G[a, 2] * p[0] - mu_G[a, 0] * p[2]
-            mu_G_p[a, 2] += mu_G[a, 0] * p[1] - mu_G[a, 1] * p[0]
+            mu_G_p[a, 0] += mu_G[a, 1] * position[2] - mu_G[a, 2] * position[1]
+            mu_G_p[a, 1] += mu_G[a, 2] * position[0] - mu_G[a, 0] * position[2]
+            mu_G_p[a, 2] += mu_G[a, 0] * position[1] - mu_G[a, 1] * position[0]
     W_map = np.empty((n_joints, 3, 3))
     WV_map = np.empty((n_joints, 3, 3))  # W_j − V_j
     for j in range(n_joints):
@@ -236,37 +243,130 @@ def _hessian_kernel(
         WV_map[j, 2, 0] -= torque[1]
         WV_map[j, 2, 1] += torque[0]
     m = free.shape[0]
-    left = np.empty((m, 6))  # (ω_a, W_a)
-    right = np.empty((6, m))  # ((W − V)_d, ω_d), by columns so that rows of H vectorise
+    left = np.empty((m, RANK))  # (ω_a, W_a)
+    right = np.empty((m, RANK))  # ((W − V)_d, ω_d)
     for i in range(m):
-        d = free[i]
-        j = dof_joint[d]
-        w = axis[d]
+        j = dof_joint[free[i]]
+        w = axis[free[i]]
         for a in range(3):
             left[i, a] = w[a]
-            right[3 + a, i] = w[a]
+            right[i, 3 + a] = w[a]
             left[i, 3 + a] = W_map[j, a, 0] * w[0] + W_map[j, a, 1] * w[1] + W_map[j, a, 2] * w[2]
-            right[a, i] = WV_map[j, a, 0] * w[0] + WV_map[j, a, 1] * w[1] + WV_map[j, a, 2] * w[2]
+            right[i, a] = WV_map[j, a, 0] * w[0] + WV_map[j, a, 1] * w[1] + WV_map[j, a, 2] * w[2]
+    P = np.zeros((RANK, RANK))
+    p = np.empty((m, RANK))
+    d = np.empty(m)
+    e = np.empty(RANK)
+    for i in range(m):
+        v = right[i]
+        pivot = stiffness[free[i]]
+        for a in range(RANK):
+            s = left[i, a]
+            for b in range(RANK):
+                s -= P[a, b] * v[b]
+            e[a] = s
+            pivot += v[a] * s  # H_ii − v·P v = k_i + v·(u − P v)
+        if not pivot > 0.0:
+            return left, right, p, d, False
+        d[i] = pivot
+        inverse = 1.0 / pivot
+        for a in range(RANK):
+            scaled = e[a] * inverse
+            p[i, a] = scaled
+            for b in range(RANK):
+                P[a, b] += scaled * e[b]
+    return left, right, p, d, True
+
+
+def _hessian_kernel(diagonal: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """The upper triangle of H = diag(k) + triu(left·rightᵀ), as an (m, m) array."""
+    m = diagonal.shape[0]
     H = np.empty((m, m))
     for i in range(m):
         l0, l1, l2, l3, l4, l5 = left[i]
         for c in range(i, m):
             H[i, c] = (
-                l0 * right[0, c]
-                + l1 * right[1, c]
-                + l2 * right[2, c]
-                + l3 * right[3, c]
-                + l4 * right[4, c]
-                + l5 * right[5, c]
+                l0 * right[c, 0]
+                + l1 * right[c, 1]
+                + l2 * right[c, 2]
+                + l3 * right[c, 3]
+                + l4 * right[c, 4]
+                + l5 * right[c, 5]
             )
-        H[i, i] += stiffness[free[i]]
+        H[i, i] += diagonal[i]
     return H
+
+
+def _solve_kernel(p: np.ndarray, d: np.ndarray, right: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """x = H⁻¹ g from `_factor_kernel`'s L D Lᵀ: forward sweep, scale, backward sweep."""
+    m = d.shape[0]
+    x = np.empty(m)
+    acc = np.zeros(RANK)  # Σ_{k<i} p_k y_k
+    for i in range(m):
+        y = g[i]
+        for a in range(RANK):
+            y -= right[i, a] * acc[a]
+        for a in range(RANK):
+            acc[a] += p[i, a] * y
+        x[i] = y / d[i]
+    acc[:] = 0.0  # Σ_{c>i} v_c x_c
+    for i in range(m - 1, -1, -1):
+        z = x[i]
+        for a in range(RANK):
+            z -= p[i, a] * acc[a]
+        x[i] = z
+        for a in range(RANK):
+            acc[a] += right[i, a] * z
+    return x
+
+
+def _active_kernel(
+    q: np.ndarray,
+    gradient: np.ndarray,
+    stiffness: np.ndarray,
+    bound: np.ndarray,
+    threshold: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`_newton_step`'s ε-active set: the indices of the free coordinates — all but those
+    within `threshold` of a stop and pushed into it — and the step −g/k (n,)."""
+    n = q.shape[0]
+    free = np.empty(n, dtype=np.int64)
+    step = np.empty(n)
+    m = 0
+    for d in range(n):
+        step[d] = -gradient[d] / stiffness[d]
+        near = bound[d] - abs(q[d]) <= threshold
+        if not (near and gradient[d] * np.sign(q[d]) < 0):
+            free[m] = d
+            m += 1
+    return free[:m].copy(), step
+
+
+def _kkt_kernel(
+    q: np.ndarray, gradient: np.ndarray, stiffness: np.ndarray, bound: np.ndarray
+) -> float:
+    """max |q − clip(q − g/k, −bound, bound)|, with numpy's arithmetic, without its overhead."""
+    worst = 0.0
+    for d in range(q.shape[0]):
+        projected = min(max(q[d] - gradient[d] / stiffness[d], -bound[d]), bound[d])
+        worst = max(worst, abs(q[d] - projected))
+    return worst
+
+
+def _finite_kernel(B: np.ndarray, dBdp: np.ndarray) -> bool:
+    """Whether the field's values are all finite, in one call instead of numpy's four."""
+    return np.isfinite(B).all() and np.isfinite(dBdp).all()
 
 
 class _Kernels(NamedTuple):
     frames: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
     load: Callable[..., tuple[float, np.ndarray, np.ndarray, np.ndarray]]
+    factor: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]]
     hessian: Callable[..., np.ndarray]
+    solve: Callable[..., np.ndarray]
+    active: Callable[..., tuple[np.ndarray, np.ndarray]]
+    kkt: Callable[..., float]
+    finite: Callable[..., bool]
 
 
 @functools.cache
@@ -277,4 +377,13 @@ def kernels() -> _Kernels:
     import numba
 
     jit = numba.njit(cache=True)
-    return _Kernels(jit(_frames_kernel), jit(_load_kernel), jit(_hessian_kernel))
+    return _Kernels(
+        jit(_frames_kernel),
+        jit(_load_kernel),
+        jit(_factor_kernel),
+        jit(_hessian_kernel),
+        jit(_solve_kernel),
+        jit(_active_kernel),
+        jit(_kkt_kernel),
+        jit(_finite_kernel),
+    )
