@@ -13,6 +13,7 @@ kept: on a shared machine noise only adds time.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import statistics
 import subprocess
@@ -87,14 +88,16 @@ def draw_cost(viewer: Viewer) -> float:
 def run(as_json: bool) -> None:
     scenario = load_scenario(SCENARIO).model_copy(update={"duration_s": SIM_SECONDS})
     headless, attached, frames, gui, isolated = [], [], [], [], []
-    for _ in range(ROUNDS):
-        headless.append(headless_rtf(scenario))
-        rtf, viewer = attached_rtf(scenario)
-        attached.append(rtf)
-        frames.extend(viewer.frame_us)
-        gui.extend(viewer.gui_us)
-        isolated.append(draw_cost(viewer))
-        viewer.close()
+    # viser prints its banner to stdout whatever it is told; keep stdout for the figures.
+    with contextlib.redirect_stdout(sys.stderr):
+        for _ in range(ROUNDS):
+            headless.append(headless_rtf(scenario))
+            rtf, viewer = attached_rtf(scenario)
+            attached.append(rtf)
+            frames.extend(viewer.frame_us)
+            gui.extend(viewer.gui_us)
+            isolated.append(draw_cost(viewer))
+            viewer.close()
     best_headless, best_attached = max(headless), max(attached)
     emit(
         f"viewer cost ({scenario.name}, {SIM_SECONDS:g} s simulated flat out, best of {ROUNDS})",
