@@ -107,3 +107,12 @@ def test_insertion_stage_moves_the_whole_tube_along_its_axis(mujoco_warnings) ->
     mujoco.mj_step(model, data, round(3.0 / model.opt.timestep))
     assert data.site("tip").xpos[0] == pytest.approx(0.02, abs=1e-4)  # straight tip at x = 0
     assert abs(data.site("tip").xpos[2]) < 1e-9 and not mujoco_warnings
+
+
+def test_tip_camera_looks_along_the_tube_with_the_design_field_of_view() -> None:
+    design = load_design("long")
+    model, data = compiled("long", "planar", "horizontal")
+    mujoco.mj_forward(model, data)
+    assert model.cam_fovy[0] == pytest.approx(math.degrees(design.camera_fov))
+    view = -data.cam_xmat[0].reshape(3, 3)[:, 2]  # MuJoCo cameras look along their -z
+    np.testing.assert_allclose(view, data.xmat[model.body("magnet0").id].reshape(3, 3)[:, 0])

@@ -59,6 +59,7 @@ class Chain:
     magnet_thickness: float
     dipole_moment: float  # A·m² per magnet, along +x
     fibre_stations: tuple[float, ...]  # FBG station arc lengths
+    camera_fov: float  # rad, vertical field of view of the tip camera
 
     @property
     def link_starts(self) -> np.ndarray:
@@ -119,6 +120,7 @@ def build_chain(design: Design, magnet_count: int | None = None) -> Chain:
         magnet_thickness=mag.thickness,
         dipole_moment=mag.dipole_moment,
         fibre_stations=design.fibre_stations,
+        camera_fov=design.camera_fov,
     )
 
 

@@ -169,7 +169,12 @@ def build_spec(chain: Chain, name: str, options: ModelOptions = ModelOptions()) 
         )
     end = chain.magnet_centres()[-1] + chain.magnet_thickness / 2 - starts[-1]
     # MuJoCo cameras look along their -z with +y up: x_cam = -y, y_cam = z gives -z_cam = +x.
-    tip.add_camera(name="tip_camera", pos=[end, 0, 0], xyaxes=[0, -1, 0, 0, 0, 1])
+    tip.add_camera(
+        name="tip_camera",
+        pos=[end, 0, 0],
+        xyaxes=[0, -1, 0, 0, 0, 1],
+        fovy=math.degrees(chain.camera_fov),  # MuJoCo takes fovy in degrees, always
+    )
     return spec
 
 

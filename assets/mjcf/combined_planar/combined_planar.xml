@@ -286,7 +286,7 @@
                                                                                                                                 <geom name="link60" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                                                 <site name="segment29" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                                 <site name="tip" size="0.0002" pos="0.000833333 0 0"/>
-                                                                                                                                <camera name="tip_camera" quat="-0.5 -0.5 0.5 0.5" pos="0.00283333 0 0"/>
+                                                                                                                                <camera name="tip_camera" quat="-0.5 -0.5 0.5 0.5" pos="0.00283333 0 0" fovy="90"/>
                                                                                                                                 <body name="magnet0" pos="0.00133333 0 0">
                                                                                                                                   <inertial pos="0 0 0" mass="8e-05" diaginertia="1.825e-10 9.79167e-11 9.79167e-11"/>
                                                                                                                                   <geom name="magnet0" size="0.002 0.00049" quat="0.707107 0 0.707107 0" type="cylinder" conaffinity="2" group="1" rgba="0.75 0.1 0.1 1"/>
