@@ -4,10 +4,12 @@ server-side API (a browser's change of a widget runs the same callbacks)."""
 from __future__ import annotations
 
 import math
+import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from collections.abc import Callable, Iterator
@@ -23,7 +25,7 @@ from twin.scenario.build import build_loop
 from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import load_scenario
 from twin.viewer import Session, Viewer, free_steering, from_scenario
-from twin.viewer.app import is_loopback
+from twin.viewer.app import FRAME_HZ, is_loopback
 from twin.viewer.controls import field_angles, field_rotation
 from twin.viewer.scene import TRACE_POINTS
 from twin.viewer.session import FREE_STEERING, shipped_scenarios
@@ -95,12 +97,10 @@ def test_scene_is_built_for_each_manipulator(start: Callable[..., Viewer]) -> No
         # The ghost starts at the model's base and ends where the model puts the tip.
         base = mount_position(chain, "vertical")
         np.testing.assert_allclose(ghost.batched_positions[0], base, atol=1e-6)
-        assert scene.get_handle_by_name("/tube/trace").batched_positions.shape[0] == (
-            TRACE_POINTS - 1
-        )
-        field = scene.get_handle_by_name("/tube/field")
-        np.testing.assert_allclose(field.position, viewer.snapshot.truth.tip_position, atol=1e-6)
-        assert field.scale == pytest.approx(20e-3, rel=0.05)  # 1 mm per mT, 20 mT
+        assert scene.get_handle_by_name("/tube/trace").points.shape == (TRACE_POINTS - 1, 2, 3)
+        start, end = scene.get_handle_by_name("/tube/field").points[0]
+        np.testing.assert_allclose(start, viewer.snapshot.truth.tip_position, atol=1e-6)
+        assert np.linalg.norm(end - start) == pytest.approx(20e-3, rel=0.05)  # 1 mm/mT, 20 mT
 
 
 def test_trajectory_scenario_draws_its_desired_path(start: Callable[..., Viewer]) -> None:
@@ -182,6 +182,33 @@ def test_pause_step_reset(start: Callable[..., Viewer]) -> None:
     assert viewer.snapshot.count == 0
 
 
+@pytest.mark.parametrize("speed", [None, 1.0])
+def test_frames_keep_to_about_30_per_second_however_fast_physics_runs(
+    start: Callable[..., Viewer], speed: float | None
+) -> None:
+    viewer = start(free_steering("long", "vertical"), speed=speed)
+    wait_until(lambda: viewer.snapshot.time > 0.2, what="the sim to run")
+    frames, sim, wall = len(viewer.frame_us), viewer.snapshot.time, time.perf_counter()
+    time.sleep(2.0)
+    rate = (len(viewer.frame_us) - frames) / (time.perf_counter() - wall)
+    if speed is None:  # flat out, physics is well past real time and frames stay at ~30 Hz
+        assert viewer.snapshot.time - sim > 4.0
+    assert 10.0 < rate <= FRAME_HZ + 1.0
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity calls")
+def test_the_viewers_threads_share_one_cpu_and_leave_the_callers_alone(
+    start: Callable[..., Viewer],
+) -> None:
+    callers, before = os.sched_getaffinity(0), set(threading.enumerate())
+    start(free_steering("long", "vertical"), running=False)
+    assert os.sched_getaffinity(0) == callers
+    started = set(threading.enumerate()) - before  # the sim's, the GUI's and viser's
+    assert {"twin-sim", "twin-gui"} <= {t.name for t in started} and len(started) >= 3
+    masks = {frozenset(os.sched_getaffinity(t.native_id)) for t in started if t.native_id}
+    assert len(masks) == 1 and len(next(iter(masks))) == 1
+
+
 def test_scenario_playback_reaches_the_end_and_reports_the_headless_metrics(
     start: Callable[..., Viewer],
 ) -> None:
@@ -194,7 +221,7 @@ def test_scenario_playback_reaches_the_end_and_reports_the_headless_metrics(
 
     viewer = start(from_scenario(scenario), speed=None, running=False)
     viewer.play()
-    wait_until(lambda: viewer.snapshot.finished, what="the scenario's end")
+    assert viewer.wait_finished(timeout=60.0), "the scenario did not reach its end"
     snap = viewer.snapshot
     assert snap.time == pytest.approx(scenario.duration_s)
     assert not snap.running

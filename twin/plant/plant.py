@@ -37,6 +37,7 @@ class PlantState:
     stop_ratio: float  # max |primary| / θ_i^max
     link_positions: np.ndarray  # (2N+1, 3) link frame origins: the base, then each joint
     link_rotations: np.ndarray  # (2N+1, 3, 3) link frames; column 0 is the local tube axis
+    link_quaternions: np.ndarray  # (2N+1, 4) wxyz of the same frames (MuJoCo's xquat)
 
 
 class Plant:
@@ -124,6 +125,7 @@ class Plant:
             stop_ratio=float(np.max(np.abs(primary)) / self._limit),
             link_positions=self.data.xpos[self._links].copy(),
             link_rotations=self.data.xmat[self._links].reshape(-1, 3, 3).copy(),
+            link_quaternions=self.data.xquat[self._links].copy(),
         )
 
     def warnings(self) -> dict[str, int]:

@@ -1,16 +1,21 @@
-"""The viewer host: the one `SimLoop` in its own thread, the scene redrawn at ~30 Hz by another.
+"""The viewer host: the one `SimLoop` in its own thread, the scene redrawn at ~30 Hz.
 
 Threads and what they own:
 - the sim thread is the only one that touches the loop: it steps it in short chunks, paced to
   `speed` × real time (or flat out), and between chunks runs the commands other threads queue
   (play, pause, step, reset, load, scrub). Up to 30 times a second, and after every command,
-  it publishes a `Snapshot`, an immutable view of that moment, by replacing one reference;
-- the scene thread redraws whenever a new snapshot is out, at most 30 times a second, and
-  refreshes the GUI's plots and status twice a second. It only reads snapshots, so physics
-  never waits for drawing, and however fast physics runs the browsers get ~30 frames/s;
+  it publishes a `Snapshot`, an immutable view of that moment, by replacing one reference,
+  and draws it. However fast physics runs the browsers get ~30 frames/s;
+- the GUI thread refreshes the panel's plots and status from the latest snapshot twice a
+  second;
 - viser's own threads serve the page and websockets and run the GUI callbacks, which queue
   commands (or swap the manual controller's wanted field, one atomic reference).
 Browsers come and go without the sim noticing: viser broadcasts to whoever is connected.
+All of them run on one CPU (`threads_on_one_cpu`): they take turns on the GIL regardless.
+
+Why the sim thread draws: with the GIL a frame costs the sim its drawing time whichever
+thread draws it. Drawn by the thread that publishes it, each snapshot is drawn once, at once,
+and the GIL is not handed to and fro with a thread of its own.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from twin.model.mjcf import mount_position
 from twin.plant import PlantState
 from twin.scenario.metrics import compute_metrics, model_of
 from twin.scenario.schema import Scenario, load_scenario
+from twin.viewer.affinity import threads_on_one_cpu
 from twin.viewer.controls import Controls
 from twin.viewer.scene import TRACE_POINTS, Scene
 from twin.viewer.session import (
@@ -95,17 +101,17 @@ class Viewer:
         speed: float | None = 1.0,
         running: bool = True,
     ) -> None:
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
-        self.scene = Scene(self.server, load_coils())
         self.speed = speed  # × real time; None: as fast as the sim goes
-        # CPU µs of the scene thread per redraw and per GUI refresh, for the bench: thread
-        # time, so waiting for the GIL is not counted as cost (the sim runs meanwhile).
+        # For the bench, in thread time (waiting for the GIL is not counted): CPU µs per
+        # redraw and per GUI refresh, and CPU s of the sim thread inside the loop.
         self.frame_us: deque[float] = deque(maxlen=1000)
         self.gui_us: deque[float] = deque(maxlen=1000)
+        self.physics_s = 0.0
         self._session = session
         self._generation = 0
         self._running = running
         self._metrics: dict[str, Any] | None = None
+        self._finished = threading.Event()
         self._commands: queue.SimpleQueue[tuple[Callable[[], None], Future[None]]] = (
             queue.SimpleQueue()
         )
@@ -115,15 +121,19 @@ class Viewer:
         self._estimate: Estimate | None = None
         self._slow_at = -math.inf
         self._trace = np.zeros((1, 3))
+        self._frame_due = 0.0  # perf_counter time the next frame is due while running
         self._anchor()
-        self._publish()
-        self.controls = Controls(self, scenarios or {})
-        self._threads = [
-            threading.Thread(target=self._simulate, name="twin-sim", daemon=True),
-            threading.Thread(target=self._render, name="twin-scene", daemon=True),
-        ]
-        for thread in self._threads:
-            thread.start()
+        with threads_on_one_cpu():  # viser's event loop thread, the sim's and the GUI's
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
+            self.scene = Scene(self.server, load_coils())
+            self._publish()
+            self.controls = Controls(self, scenarios or {})
+            self._threads = [
+                threading.Thread(target=self._simulate, name="twin-sim", daemon=True),
+                threading.Thread(target=self._refresh_gui, name="twin-gui", daemon=True),
+            ]
+            for thread in self._threads:
+                thread.start()
 
     @property
     def url(self) -> str:
@@ -139,6 +149,10 @@ class Viewer:
     @property
     def session(self) -> Session:
         return self._session
+
+    def wait_finished(self, timeout: float) -> bool:
+        """Block until the scenario has run to its end; False if `timeout` s passed first."""
+        return self._finished.wait(timeout)
 
     def close(self) -> None:
         self._stop.set()
@@ -194,7 +208,12 @@ class Viewer:
     def _run_commands(self, timeout: float) -> None:
         """Run queued commands, waiting up to `timeout` s for the first one."""
         try:
-            command, done = self._commands.get(timeout=timeout)
+            # Flat out there is no wait: a blocking get would let go of the GIL, and viser's
+            # thread, woken by the last frame, would take it for the whole of its send.
+            if timeout > 0:
+                command, done = self._commands.get(timeout=timeout)
+            else:
+                command, done = self._commands.get_nowait()
         except queue.Empty:
             return
         while True:
@@ -209,13 +228,13 @@ class Viewer:
                 return
 
     def _advance(self) -> None:
-        # Chunks are short so commands and snapshots are never far apart: half a frame's
-        # worth of sim time when paced (every frame finds a fresh snapshot); flat out, about
-        # one frame's wall time, as each `run` has a fixed cost (~80 µs, mostly its scan of
-        # MuJoCo's warnings) that one-tick chunks made 2 % of the sim's time.
+        # Chunks of half a frame's wall time: commands are never far from a chunk's end, and
+        # frames, drawn at chunk ends, keep to FRAME_HZ. Not shorter, as each `run` has a
+        # fixed cost (~80 µs, mostly its scan of MuJoCo's warnings): flat out, one-tick
+        # chunks made it 2 % of the sim's time. Paced, never longer than a control period.
         period = self._session.control_period
         if self.speed is None:
-            self._run_chunk(max(self._rate / FRAME_HZ, period))
+            self._run_chunk(max(self._rate / (2 * FRAME_HZ), period))
         else:
             self._run_chunk(min(self.speed / (2 * FRAME_HZ), period))
 
@@ -224,17 +243,23 @@ class Viewer:
         loop = s.loop
         if s.manual is None:  # a scenario stops at its end
             duration = min(duration, s.scenario.duration_s - loop.time)
-        start, sim_start = time.perf_counter(), loop.time
+        start, sim_start, cpu_start = time.perf_counter(), loop.time, time.thread_time()
         ok = loop.run(max(duration, loop.plant.timestep))
+        self.physics_s += time.thread_time() - cpu_start
         self._rate = (loop.time - sim_start) / max(time.perf_counter() - start, 1e-9)
         if not ok:
             self._running = False  # the loop says why in its health
         elif s.manual is None and loop.time >= s.scenario.duration_s - 1e-9:
             self._metrics = compute_metrics(loop.samples, loop.health, s.scenario)
             self._running = False
-        # Flat out, chunks come faster than frames: a snapshot nobody draws is wasted work.
-        if not self._running or time.perf_counter() - self._published >= 1.0 / FRAME_HZ:
+        # Flat out, chunks come faster than frames: no more than FRAME_HZ are drawn.
+        now = time.perf_counter()
+        if not self._running or now >= self._frame_due:
             self._publish()
+            # On the frame grid while on time; a frame later than a whole one starts it anew.
+            self._frame_due = max(self._frame_due + 1.0 / FRAME_HZ, now)
+        if self._metrics is not None:  # once its last snapshot is out
+            self._finished.set()
 
     def _pace(self) -> float:
         """Seconds to wait before the next chunk to hold `speed` × real time."""
@@ -271,6 +296,7 @@ class Viewer:
     def _reset(self) -> None:
         self._session.loop.reset()
         self._metrics = None
+        self._finished.clear()
         self._anchor()
         self._publish()
 
@@ -279,6 +305,7 @@ class Viewer:
         self._generation += 1
         self._running = running
         self._metrics = None
+        self._finished.clear()
         self._anchor()
         self._publish()
 
@@ -289,13 +316,15 @@ class Viewer:
             return
         k = min(max(index, 0), len(samples) - 1)
         sample = samples[k]
-        self._snapshot = replace(
-            self._snapshot_now(),
-            truth=sample.truth,
-            estimate=model_of(sample),
-            command=sample.command,
-            count=k + 1,
-            scrubbed=True,
+        self._show(
+            replace(
+                self._snapshot_now(),
+                truth=sample.truth,
+                estimate=model_of(sample),
+                command=sample.command,
+                count=k + 1,
+                scrubbed=True,
+            )
         )
 
     def _set_speed(self, speed: float | None) -> None:
@@ -303,8 +332,13 @@ class Viewer:
         self._anchor()
 
     def _publish(self) -> None:
-        self._snapshot = self._snapshot_now()
-        self._published = time.perf_counter()
+        self._show(self._snapshot_now())
+
+    def _show(self, snap: Snapshot) -> None:
+        self._snapshot = snap
+        start = time.thread_time()
+        self._draw(snap)
+        self.frame_us.append((time.thread_time() - start) * 1e6)
 
     def _snapshot_now(self) -> Snapshot:
         loop = self._session.loop
@@ -331,27 +365,13 @@ class Viewer:
             stopped=loop.health.stopped,
         )
 
-    # The scene thread.
+    # The GUI thread.
 
-    def _render(self) -> None:
-        period = 1.0 / FRAME_HZ
-        due = time.perf_counter()
-        gui_due = due
-        drawn: Snapshot | None = None
-        while not self._stop.wait(max(due - time.perf_counter(), 0.0)):
-            now = time.perf_counter()
-            due = max(due + period, now)  # a late frame is dropped, not caught up on
-            snap = self._snapshot
-            if snap is not drawn:
-                start = time.thread_time()
-                self._draw(snap)
-                self.frame_us.append((time.thread_time() - start) * 1e6)
-                drawn = snap
-            if now >= gui_due:
-                gui_due = now + 1.0 / GUI_HZ
-                start = time.thread_time()
-                self.controls.refresh(snap)
-                self.gui_us.append((time.thread_time() - start) * 1e6)
+    def _refresh_gui(self) -> None:
+        while not self._stop.wait(1.0 / GUI_HZ):
+            start = time.thread_time()
+            self.controls.refresh(self._snapshot)
+            self.gui_us.append((time.thread_time() - start) * 1e6)
 
     def _draw(self, snap: Snapshot) -> None:
         s = snap.session

@@ -220,7 +220,7 @@ class Controls:
         self.viewer.load(session, running=True)
 
     def refresh(self, snap: Snapshot) -> None:
-        """Status, metrics, scrubber and plots from one snapshot (the scene thread, at GUI_HZ)."""
+        """Status, metrics, scrubber and plots from one snapshot (the GUI thread, at GUI_HZ)."""
         free = snap.session.manual is not None
         for slider in (self.tilt, self.azimuth, self.magnitude):
             slider.disabled = not free

@@ -8,7 +8,6 @@ node and never new geometry.
 from __future__ import annotations
 
 import numpy as np
-import viser.transforms as vtf
 
 Mesh = tuple[np.ndarray, np.ndarray]  # vertices (V, 3) float32, faces (F, 3) uint32
 
@@ -108,11 +107,6 @@ def circle(radius: float, centre: np.ndarray, sides: int = 64) -> np.ndarray:
 def polyline(points: np.ndarray) -> np.ndarray:
     """Consecutive points (n, 3) as line segments (n - 1, 2, 3)."""
     return np.stack([points[:-1], points[1:]], axis=1)
-
-
-def quaternions(rotations: np.ndarray) -> np.ndarray:
-    """wxyz (n, 4) of rotation matrices (n, 3, 3)."""
-    return vtf.SO3.from_matrix(rotations).wxyz
 
 
 def segment_poses(

@@ -7,8 +7,6 @@ state, so any plant state (live or recorded) can be shown.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import viser
 
@@ -32,20 +30,31 @@ GHOST = (110, 170, 255)
 GHOST_OPACITY = 0.3
 GHOST_RADIUS = 1.6  # × the tube's: a sheath around the tube where plant and model agree
 TRACE = (230, 60, 200)
-TRACE_RADIUS = 2.5e-4
+TRACE_WIDTH = 5e-4
 TRACE_POINTS = 200  # control samples: 20 s at 10 Hz
 FIELD = (40, 200, 230)
 FIELD_M_PER_T = 1.0  # arrow length: 1 mm per mT
-ARROW = (0.02, 0.2, 0.06)  # shaft radius, head length, head radius per unit length
+FIELD_SHAFT, FIELD_HEAD, FIELD_HEAD_LENGTH = 3e-4, 9e-4, 3e-3  # radii and the head's length
 DESIRED = (255, 150, 30)
 
 
-def stop_colours(ratio: np.ndarray) -> np.ndarray:
-    """Colour (n, 3) per stop ratio |primary angle| / limit: grey, amber at 0.7, red at 1."""
-    r = np.clip(ratio, 0.0, 1.0)[:, None]
+def _ramp(ratio: np.ndarray) -> np.ndarray:
+    """Colour (n, 3) per stop ratio in [0, 1]: grey, amber at 0.7, red at 1."""
+    r = ratio[:, None]
     low = TUBE + (AMBER - TUBE) * (r / STOP_COLOUR_BREAK)
     high = AMBER + (RED - AMBER) * ((r - STOP_COLOUR_BREAK) / (1 - STOP_COLOUR_BREAK))
     return np.where(r < STOP_COLOUR_BREAK, low, high).astype(np.uint8)
+
+
+# The ramp in 1/255 steps, finer than the colours can tell apart: a frame looks its colours
+# up instead of blending them, at a fifth of the cost (a frame's time is the sim's: the GIL).
+STOP_STEPS = 255
+STOP_TABLE = _ramp(np.linspace(0.0, 1.0, STOP_STEPS + 1))
+
+
+def stop_colours(ratio: np.ndarray) -> np.ndarray:
+    """Colour (n, 3) per stop ratio |primary angle| / limit, to the nearest 1/255."""
+    return STOP_TABLE[(np.clip(ratio, 0.0, 1.0) * STOP_STEPS + 0.5).astype(np.intp)]
 
 
 class Scene:
@@ -139,17 +148,18 @@ class Scene:
             lod="off",
             visible=False,
         )
-        self.trace = scene.add_batched_meshes_simple(
-            "/tube/trace",
-            *cylinder,
-            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (TRACE_POINTS - 1, 1)),
-            batched_positions=np.zeros((TRACE_POINTS - 1, 3)),
-            batched_scales=np.zeros((TRACE_POINTS - 1, 3)),
-            batched_colors=TRACE,
-            lod="off",
+        # The trace and the field arrow are one small array each per update: their points.
+        self.trace = scene.add_line_segments(
+            "/tube/trace", np.zeros((TRACE_POINTS - 1, 2, 3)), TRACE, thickness=TRACE_WIDTH
         )
-        # One arrow of unit length, scaled uniformly by |B|: a pose and a scale per frame.
-        self.field = scene.add_mesh_simple("/tube/field", *g.arrow(1.0, *ARROW), color=FIELD)
+        self.field = scene.add_arrows(
+            "/tube/field",
+            np.zeros((1, 2, 3)),
+            FIELD,
+            shaft_radius=FIELD_SHAFT,
+            head_radius=FIELD_HEAD,
+            head_length=FIELD_HEAD_LENGTH,
+        )
         if desired is not None:
             scene.add_line_segments("/tube/desired", g.polyline(desired), DESIRED, thickness=4e-4)
         elif scene.get_handle_by_name("/tube/desired") is not None:
@@ -163,24 +173,25 @@ class Scene:
 
         An estimate or trace already drawn is not sent again: they change only with a
         control tick, and the caller may hold them back to spare the sim the GIL time."""
-        wxyzs = g.quaternions(truth.link_rotations)
+        wxyzs = truth.link_quaternions
         m = len(truth.magnet_positions)
         # The magnets' frames are the last link's: their centres lie on its axis.
         magnets = truth.magnet_positions - self._magnet_half * truth.link_rotations[-1][:, 0]
         # Link j hangs from flexure j - 1: it shows how near that flexure is to its stop.
         ratio = np.abs(truth.primary_angles) / self._limits
-        colours = self._colours.copy()
-        colours[:-m] = stop_colours(np.concatenate([[0.0], ratio]))
+        colours = stop_colours(np.concatenate([[0.0], ratio]))
         with self.server.atomic():
             self.bodies.batched_positions = np.vstack([truth.link_positions, magnets])
             self.bodies.batched_wxyzs = np.vstack([wxyzs, np.repeat(wxyzs[-1:], m, 0)])
-            if not np.array_equal(colours, self._colours):  # mostly unchanged: skip its cost
-                self.bodies.batched_colors = self._colours = colours
-            self._draw_field(truth.tip_position, truth.field_at_tip)
+            if not np.array_equal(colours, self._colours[:-m]):  # mostly unchanged: skip it
+                self._colours = np.vstack([colours, self._colours[-m:]])
+                self.bodies.batched_colors = self._colours
+            tip, field = truth.tip_position, truth.field_at_tip
+            self.field.points = np.stack([tip, tip + FIELD_M_PER_T * field])[None]
+            self.field.visible = bool(field.any())  # no direction to point in
             if estimate is not self._drawn_estimate:
                 if estimate is not None:
-                    shape = np.vstack([self._model_base, estimate.segment_positions])
-                    self._pose(self.ghost, shape, GHOST_RADIUS * self._radius)
+                    self._draw_ghost(np.vstack([self._model_base, estimate.segment_positions]))
                 self.ghost.visible = estimate is not None
                 self._drawn_estimate = estimate
             if trace is not self._drawn_trace:
@@ -188,25 +199,17 @@ class Scene:
                 if len(points) < TRACE_POINTS:  # zero-length segments pad to a fixed count
                     padding = np.repeat(points[:1], TRACE_POINTS - len(points), 0)
                     points = np.vstack([padding, points])
-                self._pose(self.trace, points, TRACE_RADIUS)
+                self.trace.points = g.polyline(points)
                 self._drawn_trace = trace
 
-    @staticmethod
-    def _pose(node: viser.BatchedMeshHandle, points: np.ndarray, radius: float) -> None:
-        """Lay a batch of unit cylinders along the polyline through `points`."""
-        positions, wxyzs, scales = g.segment_poses(points[:-1], points[1:], radius)
-        node.batched_positions = positions
-        node.batched_wxyzs = wxyzs
-        node.batched_scales = scales
-
-    def _draw_field(self, tip: np.ndarray, field: np.ndarray) -> None:
-        # Three numbers: plain floats are several times quicker here than numpy calls.
-        bx, by, bz = field.tolist()
-        size = math.sqrt(bx * bx + by * by + bz * bz)
-        self.field.position = tip
-        if size > 0:  # the shortest turn from x onto B, as in `segment_poses`
-            w = 1.0 + bx / size
-            wxyz = (0.0, 0.0, 0.0, 1.0) if w < 1e-9 else (w, 0.0, -bz / size, by / size)
-            norm = math.sqrt(sum(q * q for q in wxyz))
-            self.field.wxyz = tuple(q / norm for q in wxyz)
-        self.field.scale = size * FIELD_M_PER_T
+    def _draw_ghost(self, points: np.ndarray) -> None:
+        """Lay the ghost's unit cylinders along the polyline through `points`."""
+        positions, wxyzs, scales = g.segment_poses(
+            points[:-1], points[1:], GHOST_RADIUS * self._radius
+        )
+        self.ghost.batched_positions = positions
+        self.ghost.batched_wxyzs = wxyzs
+        # Segment lengths change with bending by far less than can be seen: not resent
+        # below a micrometre, which spares a message most ticks.
+        if np.abs(scales - self.ghost.batched_scales).max() > 1e-6:
+            self.ghost.batched_scales = scales
