@@ -116,6 +116,29 @@ def test_trajectory_scenario_draws_its_desired_path(start: Callable[..., Viewer]
     assert viewer.server.scene.get_handle_by_name("/tube/desired") is None
 
 
+def test_closed_loop_shows_the_fbg_and_fused_shapes_beside_the_model(
+    start: Callable[..., Viewer],
+) -> None:
+    viewer = start(from_scenario(load_scenario(SCENARIOS / "closed_line_rig_100Hz.toml")))
+    wait_until(lambda: viewer.snapshot.time > 1.0, what="1 s of closed loop")
+    viewer.pause()
+    snap = viewer.snapshot
+    scene = viewer.server.scene
+    fbg, fused = (scene.get_handle_by_name(f"/tube/{name}") for name in ("fbg", "fused"))
+    wait_until(lambda: fbg.visible and fused.visible, what="the FBG and fused shapes shown")
+    base = mount_position(snap.session.loop.plant.chain, snap.session.scenario.configuration)
+    truth = np.vstack([base, snap.truth.segment_positions])
+    for node, source in ((fbg, snap.estimate.sources["fbg"]), (fused, snap.estimate)):
+        points = node.points  # segments from the base along the estimated shape
+        np.testing.assert_allclose(points[0, 0], base, atol=1e-6)
+        np.testing.assert_allclose(points[:, 1], source.segment_positions, atol=1e-6)
+        assert np.abs(points[:, 1] - truth[1:]).max() < 6e-3  # each within its few mm
+    viewer.load(free_steering("long", "vertical"), running=False)  # open loop: no FBG
+    wait_until(lambda: drawn(viewer), what="the free tube drawn")
+    assert not scene.get_handle_by_name("/tube/fbg").visible
+    assert not scene.get_handle_by_name("/tube/fused").visible
+
+
 def test_field_slider_moves_the_simulated_tip(start: Callable[..., Viewer]) -> None:
     viewer = start(free_steering("long", "vertical"), speed=None)
     wait_until(lambda: viewer.snapshot.time > 1.0, what="the tube to settle")

@@ -34,7 +34,7 @@ from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
 from twin.scenario.schema import Scenario, load_scenario
 from twin.viewer import Viewer, from_scenario
-from twin.viewer.app import GUI_HZ
+from twin.viewer.app import GUI_HZ, overlays
 from twin.viewer.scene import TRACE_POINTS
 
 SCENARIO = SCENARIOS / "vertical_square_15mT.toml"
@@ -91,12 +91,13 @@ def attached(scenario: Scenario) -> tuple[Run, Viewer]:
 
 def draw_cost(viewer: Viewer) -> float:
     """µs to draw one frame with nothing else running: its own cost, no GIL waits. Two
-    states alternate, since viser sends nothing for an unchanged pose; the ghost and trace
+    states alternate, since viser sends nothing for an unchanged pose; the overlays
     (10 Hz) are drawn once, as a frame between control ticks finds them."""
     snap = viewer.snapshot
     states = itertools.cycle([s.truth for s in snap.samples[-2:]])
     trace = np.array([s.truth.tip_position for s in snap.samples[-TRACE_POINTS:]])
-    return us_per_call(lambda: viewer.scene.draw(next(states), snap.estimate, trace))
+    drawn = overlays(snap.estimate, trace)
+    return us_per_call(lambda: viewer.scene.draw(next(states), drawn))
 
 
 def run(as_json: bool) -> None:

@@ -42,11 +42,11 @@ from twin.field import load_coils
 from twin.loop import Command, Estimate, Sample
 from twin.model.mjcf import mount_position
 from twin.plant import PlantState
-from twin.scenario.metrics import compute_metrics, model_of
+from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import Scenario, load_scenario
 from twin.viewer.affinity import threads_on_one_cpu
 from twin.viewer.controls import Controls
-from twin.viewer.scene import TRACE_POINTS, Scene
+from twin.viewer.scene import TRACE_POINTS, Overlays, Scene
 from twin.viewer.session import (
     FREE_CONFIGURATION,
     FREE_MANIPULATOR,
@@ -71,7 +71,7 @@ class Snapshot:
     generation: int  # bumps with every loaded session: the scene rebuilds the tube
     session: Session
     truth: PlantState
-    estimate: Estimate | None  # the quasi-static model's own, at the last control tick
+    estimate: Estimate | None  # the loop's at the last control tick (closed loop: fused)
     command: Command | None
     samples: list[Sample]  # the run's record; this view covers samples[:count]
     count: int
@@ -117,10 +117,11 @@ class Viewer:
         )
         self._stop = threading.Event()
         self._rate = 0.0  # sim s per wall s of the last chunk
-        self._traced: tuple[list[Sample], int] = ([], -1)  # the record and count drawn
-        self._estimate: Estimate | None = None
+        # The overlays drawn, and the estimate and (record, count) they were made from.
+        self._overlays = overlays(None, session.loop.plant.state().tip_position[None])
+        self._overlaid: Estimate | None = None
+        self._traced: tuple[list[Sample], int] = ([], -1)
         self._slow_at = -math.inf
-        self._trace = np.zeros((1, 3))
         self._frame_due = 0.0  # perf_counter time the next frame is due while running
         self._anchor()
         with threads_on_one_cpu():  # viser's event loop thread, the sim's and the GUI's
@@ -320,7 +321,7 @@ class Viewer:
             replace(
                 self._snapshot_now(),
                 truth=sample.truth,
-                estimate=model_of(sample),
+                estimate=sample.estimate,
                 command=sample.command,
                 count=k + 1,
                 scrubbed=True,
@@ -353,7 +354,7 @@ class Viewer:
             generation=self._generation,
             session=self._session,
             truth=loop.plant.state(),
-            estimate=model_of(last) if last else None,
+            estimate=last.estimate if last else None,
             command=last.command if last else None,
             samples=samples,
             count=len(samples),
@@ -387,15 +388,32 @@ class Viewer:
             self._slow_at = -math.inf  # the new tube's ghost and trace at once
         now = time.perf_counter()
         if not snap.running or now - self._slow_at >= 1.0 / SLOW_HZ:
-            # The model's ghost and the trace change only with a control tick and the trace
-            # is the largest node: while running they follow at SLOW_HZ, the tube at 30 Hz.
+            # The overlays change only with a control tick and the trace is the largest
+            # node: while running they follow at SLOW_HZ, the tube at 30 Hz.
             self._slow_at = now
-            self._estimate = snap.estimate
-            if snap.samples is not self._traced[0] or snap.count != self._traced[1]:
+            samples, count = self._traced
+            if snap.estimate is not self._overlaid or (
+                snap.samples is not samples or snap.count != count
+            ):
                 recorded = snap.samples[max(snap.count - TRACE_POINTS, 0) : snap.count]
                 tips = [s.truth.tip_position for s in recorded] or [snap.truth.tip_position]
-                self._trace, self._traced = np.array(tips), (snap.samples, snap.count)
-        self.scene.draw(snap.truth, self._estimate, self._trace)
+                self._overlays = overlays(snap.estimate, np.array(tips))
+                self._overlaid, self._traced = snap.estimate, (snap.samples, snap.count)
+        self.scene.draw(snap.truth, self._overlays)
+
+
+def overlays(estimate: Estimate | None, trace: np.ndarray) -> Overlays:
+    """The shapes one estimate holds: the model's own (a fusion keeps it among its sources),
+    the FBG's when it was not dropped, and the fusion's."""
+    if estimate is None:
+        return Overlays(None, None, None, trace)
+    fbg = estimate.sources.get("fbg")
+    return Overlays(
+        model=estimate.sources.get("model", estimate).segment_positions,
+        fbg=None if fbg is None else fbg.segment_positions,
+        fused=estimate.segment_positions if "model" in estimate.sources else None,
+        trace=trace,
+    )
 
 
 def is_loopback(host: str) -> bool:

@@ -43,6 +43,15 @@ HANDLE_SCALE = 0.03
 AXIS_COLOURS = ("#d9534f", "#3c9d3c", "#3b6fd8")
 TIP_CAMERA_SIZE = (120, 160)  # placeholder until the tip camera renders into it
 NO_METRICS = "Run a scenario to its end to see its metrics."
+LEGEND = "\n\n".join(
+    [
+        "**tube**: grey, amber at 70 % of a flexure's stop, red on it; magnets dark red",
+        "**blue sheath**: the quasi-static model's shape",
+        "**black line**: the FBG fibre's shape · **yellow line**: the fused shape (closed"
+        " loop); each hides inside the tube where it agrees with it to ~1 mm",
+        "**magenta**: the tip's trace · **orange**: the desired path · **cyan**: B at the tip",
+    ]
+)
 
 
 def field_rotation(configuration: Configuration, tilt: float, azimuth: float) -> np.ndarray:
@@ -102,6 +111,8 @@ class Controls:
             )
         with gui.add_folder("Status"):
             self.status = gui.add_markdown("")
+        with gui.add_folder("Legend", expand_by_default=False):
+            gui.add_markdown(LEGEND)
         with gui.add_folder("Metrics"):
             self.metrics = gui.add_markdown(NO_METRICS)
         with gui.add_folder("Plots"):

@@ -7,11 +7,12 @@ state, so any plant state (live or recorded) can be shown.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import viser
 
 from twin.field import CoilSystem
-from twin.loop import Estimate
 from twin.model.chain import Chain
 from twin.plant import PlantState
 from twin.viewer import geometry as g
@@ -36,6 +37,21 @@ FIELD = (40, 200, 230)
 FIELD_M_PER_T = 1.0  # arrow length: 1 mm per mT
 FIELD_SHAFT, FIELD_HEAD, FIELD_HEAD_LENGTH = 3e-4, 9e-4, 3e-3  # radii and the head's length
 DESIRED = (255, 150, 30)
+FBG = (25, 25, 25)  # apart from every coil and overlay colour
+FUSED = (250, 215, 40)
+SHAPE_WIDTH = 4e-4  # the FBG's and the fused shape's lines
+
+
+@dataclass(frozen=True)
+class Overlays:
+    """What is drawn over the tube: shapes as (n, 3) segment end points from the base's next
+    (None: not shown) and recent tip positions (k ≥ 1, 3). An overlay already drawn is not
+    sent again: they change only with a control tick."""
+
+    model: np.ndarray | None  # the quasi-static model's shape
+    fbg: np.ndarray | None  # reconstructed from the FBG fibre
+    fused: np.ndarray | None  # the fusion's, which closed-loop control acts on
+    trace: np.ndarray
 
 
 def _ramp(ratio: np.ndarray) -> np.ndarray:
@@ -152,6 +168,16 @@ class Scene:
         self.trace = scene.add_line_segments(
             "/tube/trace", np.zeros((TRACE_POINTS - 1, 2, 3)), TRACE, thickness=TRACE_WIDTH
         )
+        self.shapes = {
+            name: scene.add_line_segments(
+                f"/tube/{name}",
+                np.zeros((n_segments, 2, 3)),
+                colour,
+                thickness=SHAPE_WIDTH,
+                visible=False,
+            )
+            for name, colour in (("fbg", FBG), ("fused", FUSED))
+        }
         self.field = scene.add_arrows(
             "/tube/field",
             np.zeros((1, 2, 3)),
@@ -164,15 +190,11 @@ class Scene:
             scene.add_line_segments("/tube/desired", g.polyline(desired), DESIRED, thickness=4e-4)
         elif scene.get_handle_by_name("/tube/desired") is not None:
             scene.remove_by_name("/tube/desired")
-        self._drawn_estimate: Estimate | None = None
-        self._drawn_trace: np.ndarray | None = None
+        self._drawn: Overlays | None = None
         self.generation = generation
 
-    def draw(self, truth: PlantState, estimate: Estimate | None, trace: np.ndarray) -> None:
-        """Pose every moving node for one state; `trace` (k ≥ 1, 3) holds recent tip positions.
-
-        An estimate or trace already drawn is not sent again: they change only with a
-        control tick, and the caller may hold them back to spare the sim the GIL time."""
+    def draw(self, truth: PlantState, overlays: Overlays) -> None:
+        """Pose every moving node for one state, and the overlays if they are new."""
         wxyzs = truth.link_quaternions
         m = len(truth.magnet_positions)
         # The magnets' frames are the last link's: their centres lie on its axis.
@@ -189,18 +211,22 @@ class Scene:
             tip, field = truth.tip_position, truth.field_at_tip
             self.field.points = np.stack([tip, tip + FIELD_M_PER_T * field])[None]
             self.field.visible = bool(field.any())  # no direction to point in
-            if estimate is not self._drawn_estimate:
-                if estimate is not None:
-                    self._draw_ghost(np.vstack([self._model_base, estimate.segment_positions]))
-                self.ghost.visible = estimate is not None
-                self._drawn_estimate = estimate
-            if trace is not self._drawn_trace:
-                points = trace[-TRACE_POINTS:]
-                if len(points) < TRACE_POINTS:  # zero-length segments pad to a fixed count
-                    padding = np.repeat(points[:1], TRACE_POINTS - len(points), 0)
-                    points = np.vstack([padding, points])
-                self.trace.points = g.polyline(points)
-                self._drawn_trace = trace
+            if overlays is not self._drawn:
+                self._draw_overlays(overlays)
+                self._drawn = overlays
+
+    def _draw_overlays(self, overlays: Overlays) -> None:
+        if overlays.model is not None:
+            self._draw_ghost(np.vstack([self._model_base, overlays.model]))
+        self.ghost.visible = overlays.model is not None
+        for name, shape in (("fbg", overlays.fbg), ("fused", overlays.fused)):
+            if shape is not None:
+                self.shapes[name].points = g.polyline(np.vstack([self._model_base, shape]))
+            self.shapes[name].visible = shape is not None
+        points = overlays.trace[-TRACE_POINTS:]
+        if len(points) < TRACE_POINTS:  # zero-length segments pad to a fixed count
+            points = np.vstack([np.repeat(points[:1], TRACE_POINTS - len(points), 0), points])
+        self.trace.points = g.polyline(points)
 
     def _draw_ghost(self, points: np.ndarray) -> None:
         """Lay the ghost's unit cylinders along the polyline through `points`."""
