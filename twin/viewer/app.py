@@ -257,8 +257,10 @@ class Viewer:
         now = time.perf_counter()
         if not self._running or now >= self._frame_due:
             self._publish()
-            # On the frame grid while on time; a frame later than a whole one starts it anew.
-            self._frame_due = max(self._frame_due + 1.0 / FRAME_HZ, now)
+            # On the frame grid while on time; a frame later than a whole one starts it anew
+            # rather than catching up.
+            due = self._frame_due + 1.0 / FRAME_HZ
+            self._frame_due = due if due > now else now + 1.0 / FRAME_HZ
         if self._metrics is not None:  # once its last snapshot is out
             self._finished.set()
 
