@@ -118,7 +118,7 @@ class Viewer:
         self._stop = threading.Event()
         self._rate = 0.0  # sim s per wall s of the last chunk
         # The overlays drawn, and the estimate and (record, count) they were made from.
-        self._overlays = overlays(None, session.loop.plant.state().tip_position[None])
+        self._overlays = overlays(None, np.zeros((1, 3)))  # replaced by the first drawing
         self._overlaid: Estimate | None = None
         self._traced: tuple[list[Sample], int] = ([], -1)
         self._slow_at = -math.inf
@@ -209,8 +209,8 @@ class Viewer:
     def _run_commands(self, timeout: float) -> None:
         """Run queued commands, waiting up to `timeout` s for the first one."""
         try:
-            # Flat out there is no wait: a blocking get would let go of the GIL, and viser's
-            # thread, woken by the last frame, would take it for the whole of its send.
+            # Flat out there is nothing to wait for, and a blocking get lets go of the GIL
+            # all the same: viser's thread, woken by the frame just drawn, takes it there.
             if timeout > 0:
                 command, done = self._commands.get(timeout=timeout)
             else:
