@@ -76,7 +76,11 @@ def short_closed_loop(tmp_path: Path, extra: str) -> Path:
 
 def test_a_saturating_request_is_reported_and_the_run_goes_on(tmp_path: Path) -> None:
     path = short_closed_loop(tmp_path, "")
-    path.write_text(path.read_text().replace("settle_s = 5", "settle_s = 5\nmax_field_mT = 8"))
+    path.write_text(
+        path.read_text().replace(
+            "settle_s = 5", "settle_s = 5\nmax_field_mT = 8\nhold_field_mT = 4"
+        )
+    )
     loop = build_loop(load_scenario(path))
     assert loop.run(8.0)
     health = loop.health.as_dict()

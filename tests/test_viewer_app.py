@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+import tracemalloc
 import urllib.request
 from collections.abc import Callable, Iterator
 
@@ -25,10 +26,10 @@ from twin.scenario.build import build_loop
 from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import load_scenario
 from twin.viewer import Session, Viewer, free_steering, from_scenario
-from twin.viewer.app import FRAME_HZ, is_loopback
-from twin.viewer.controls import field_angles, field_rotation
+from twin.viewer.app import FRAME_HZ, is_loopback, url_for
+from twin.viewer.controls import PLOT_SAMPLES, field_angles, field_rotation
 from twin.viewer.scene import TRACE_POINTS
-from twin.viewer.session import FREE_STEERING, shipped_scenarios
+from twin.viewer.session import FREE_STEERING, FREE_WINDOW_S, shipped_scenarios
 
 TWIN = [sys.executable, "-m", "twin.cli"]
 
@@ -263,6 +264,54 @@ def test_scenario_playback_reaches_the_end_and_reports_the_headless_metrics(
     assert viewer.snapshot.time == 0.0 and not viewer.snapshot.finished
 
 
+def test_free_steering_keeps_a_bounded_window_and_its_memory_stays_flat(
+    start: Callable[..., Viewer],
+) -> None:
+    session = free_steering("long", "vertical")
+    loop = session.loop
+    assert loop.keep_samples == round(FREE_WINDOW_S * session.scenario.rates.control_hz)
+    # The same bound, shrunk to 3 s at 20 Hz: the window fills in seconds, not minutes.
+    window = 60
+    loop.keep_samples = window
+    loop.reset()
+    tracemalloc.start()
+    try:
+        viewer = start(session, speed=None)
+        wait_until(lambda: viewer.snapshot.time > 8.0, timeout=60, what="the window full")
+        first_time, (first, _) = viewer.snapshot.time, tracemalloc.get_traced_memory()
+        assert len(loop.samples) == window
+        wait_until(lambda: viewer.snapshot.time > first_time + 20.0, timeout=120, what="20 s")
+        viewer.pause()
+        appended = round((viewer.snapshot.time - first_time) * session.scenario.rates.control_hz)
+        grown = tracemalloc.get_traced_memory()[0] - first
+    finally:
+        tracemalloc.stop()
+    snap = viewer.snapshot
+    assert len(loop.samples) == window and snap.count == window
+    # Every sample kept costs ~13 kB (states, estimate, shapes): 400 kept would be ~5 MB.
+    assert appended >= 300
+    assert grown < 1e6, f"{grown / 1e6:.1f} MB more after {appended} samples"
+    # Plots and trace cover the window's latest samples; scrubbing covers the whole window.
+    plotted = min(PLOT_SAMPLES, window)
+    wait_until(lambda: len(viewer.controls.tip_plot.data[0]) == plotted, what="the plots")
+    period = session.control_period
+    viewer.scrub(0)
+    oldest = viewer.snapshot
+    assert oldest.scrubbed and oldest.truth is loop.samples[0].truth
+    assert oldest.truth.time == pytest.approx(snap.samples[-1].truth.time - (window - 1) * period)
+    viewer.scrub(window - 1)
+    assert viewer.snapshot.truth is loop.samples[-1].truth
+    wait_until(lambda: drawn(viewer), what="the scrubbed sample drawn")
+
+
+def test_urls_bracket_ipv6_and_open_wildcards_on_the_loopback() -> None:
+    assert url_for("127.0.0.1", 8080) == "http://127.0.0.1:8080"
+    assert url_for("0.0.0.0", 8080) == "http://127.0.0.1:8080"
+    assert url_for("::1", 8080) == "http://[::1]:8080"
+    assert url_for("::", 8080) == "http://[::1]:8080"
+    assert url_for("localhost", 8080) == "http://localhost:8080"
+
+
 def test_a_second_server_on_a_taken_port_moves_on(start: Callable[..., Viewer]) -> None:
     port = free_port()
     first = start(free_steering("long", "vertical"), port=port)
@@ -301,10 +350,59 @@ def test_cli_view_prints_the_port_it_got_and_stops_on_ctrl_c() -> None:
             assert url.startswith("http://127.0.0.1:") and not url.endswith(f":{port}")
             with urllib.request.urlopen(url, timeout=10) as page:
                 assert page.status == 200
-            assert not any(line.startswith("notice:") for line in lines)
+            assert not any(line.startswith(("notice:", "warning:")) for line in lines)
         finally:
             process.send_signal(signal.SIGINT)
             assert process.wait(timeout=20) == 0
+
+
+def _ipv6_loopback() -> bool:
+    try:
+        with socket.socket(socket.AF_INET6) as probe:
+            probe.bind(("::1", 0))
+    except OSError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize(
+    ("host", "opens", "warns"),
+    [
+        ("0.0.0.0", "http://127.0.0.1:", True),
+        pytest.param(
+            "::1",
+            "http://[::1]:",
+            False,
+            marks=pytest.mark.skipif(not _ipv6_loopback(), reason="no IPv6 loopback"),
+        ),
+    ],
+)
+def test_cli_view_url_and_network_warning(host: str, opens: str, warns: bool) -> None:
+    """The URL is one a browser opens; a network bind warns on stderr; stdout holds only the
+    URL line."""
+    process = subprocess.Popen(
+        [*TWIN, "view", "--host", host, "--port", str(free_port())],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = process.stdout.readline()
+        assert line.startswith("twin view: open "), line
+        url = line.split()[-1]
+        assert url.startswith(opens)
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200
+    finally:
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=20)
+    assert process.returncode == 0, err
+    assert out == ""  # stdout: the one line above, nothing of viser's
+    warnings = [w for w in err.splitlines() if w.startswith("warning:")]
+    if warns:
+        assert len(warnings) == 1 and host in warnings[0] and "steer" in warnings[0], err
+    else:
+        assert not warnings, err
 
 
 @pytest.mark.parametrize(

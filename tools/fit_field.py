@@ -7,5 +7,5 @@ from twin.field.coils import load_coils
 
 if __name__ == "__main__":
     calibration = calibrate(load_coils(), CalibrationPlan())
-    save_calibration(calibration, DEFAULT_FILE)
+    save_calibration(calibration, DEFAULT_FILE, overwrite=True)
     print(f"wrote {DEFAULT_FILE} (RMS residual {1e3 * calibration.residual_rms:.4f} mT)")

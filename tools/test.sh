@@ -6,4 +6,5 @@ bash tools/setup.sh
 export MUJOCO_GL=egl
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
+.venv/bin/mypy
 .venv/bin/pytest -n 2 "$@"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -57,15 +58,15 @@ def run(
         raise TwinError("no scenario given — name scenario files or use --all")
     prepared = [prepare(path) for path in paths]  # every input error before any output
     atomic.check_writable(out)
+    for p in prepared:
+        atomic.check_replaceable(out / p.scenario.name, "folder", overwrite=False)
     results = []
     for p in prepared:
         result = run_prepared(p, out, progress)
         results.append(result)
         typer.echo(f"{result.scenario.name}: report {result.folder / 'report.md'}")
-        if not result.metrics["health"]["ok"]:
-            typer.echo(
-                f"warning: {result.scenario.name}: numerical trouble, see its health", err=True
-            )
+        for problem in result.metrics["health"]["problems"]:
+            typer.echo(f"warning: {result.scenario.name}: {problem}", err=True)
         for failure in result.failures:
             typer.echo(f"FAILED {result.scenario.name}: {failure}", err=True)
     if run_all:
@@ -92,11 +93,59 @@ def view(
 
 
 def main() -> None:
-    try:
-        app()
-    except TwinError as error:
-        typer.echo(f"error: {error}", err=True)
-        sys.exit(2)
+    sys.exit(run_cli(sys.argv[1:]))
+
+
+def run_cli(args: list[str]) -> int:
+    """The one error boundary: any expected failure becomes one line on stderr and exit 2.
+
+    Library warnings are held back: printed as one line each after a successful command,
+    dropped when the command fails (the error line says all that matters)."""
+    command = typer.main.get_command(app)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            # Without standalone mode the library returns an exit status instead of exiting.
+            code = command.main(args=args, prog_name="twin", standalone_mode=False)
+        except typer.Exit as done:
+            return done.exit_code
+        except (typer.Abort, KeyboardInterrupt):
+            typer.echo("aborted", err=True)
+            return 130
+        except typer.TyperException as usage:  # the CLI library's usage errors
+            message = usage_message(usage)
+            if message:  # no-args help was printed already
+                typer.echo(f"error: {message}", err=True)
+            return usage.exit_code
+        except TwinError as error:
+            return fail(str(error))
+        except OSError as error:
+            where = f" {error.filename}" if error.filename else ""
+            return fail(f"cannot use{where}: {error.strerror or error}")
+        except MemoryError:
+            return fail("out of memory — ask for fewer points, samples or a shorter run")
+    for line in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
+        typer.echo(f"warning: {line}", err=True)
+    return code if isinstance(code, int) else 0
+
+
+def fail(message: str) -> int:
+    typer.echo(f"error: {' '.join(message.split())}", err=True)
+    return 2
+
+
+def usage_message(error: typer.TyperException) -> str:
+    """A usage error on one line, naming the valid choices where the library did not."""
+    message = " ".join(error.format_message().split())
+    ctx = getattr(error, "ctx", None)
+    if ctx is None or not message:
+        return message
+    if message.startswith("No such command") and hasattr(ctx.command, "list_commands"):
+        message += f" — valid commands: {', '.join(ctx.command.list_commands(ctx))}"
+    elif message.startswith("No such option"):
+        options = [o for p in ctx.command.params for o in p.opts if o.startswith("-")]
+        message = message.split(" (")[0] + f" — valid options: {', '.join(options)}"
+    return f"{ctx.command_path}: {message}"
 
 
 if __name__ == "__main__":

@@ -20,5 +20,13 @@ def validation_message(error: ValidationError, source: str | Path) -> str:
         return f"{source}: unknown key '{field}' — remove it or check its spelling"
     if kind == "missing":
         return f"{source}: missing key '{field}' — add it"
-    given = first.get("input")
-    return f"{source}: '{field}' {first['msg'].lower()} (got {given!r})"
+    message = " ".join(first["msg"].split())
+    if kind == "value_error":  # our own cross-field checks name their keys
+        where = f"{field}: " if first["loc"] else ""
+        return f"{source}: {where}{message.removeprefix('Value error, ')}"
+    given = _shorten(repr(first.get("input")))
+    return f"{source}: '{field}' {message[:1].lower()}{message[1:]} (got {given})"
+
+
+def _shorten(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[: limit - 1] + "…"

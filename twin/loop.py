@@ -10,14 +10,36 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections import deque
+from collections.abc import Callable, Mapping, MutableSequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
+from twin.errors import TwinError
 from twin.plant import Plant, PlantState
 from twin.plant.plant import ON_STOP, PAST_STOP
+
+
+def period_steps(rate_hz: float, timestep: float, what: str) -> int:
+    """A stage's period in whole physics steps (dm_control counts rates the same way).
+
+    A rate above the physics rate cannot be run and is refused. One that does not divide the
+    physics rate runs at the nearest rate that does, and that effective rate is what every
+    stage uses (the PI's and the filters' dt included) and what runs report."""
+    physics_hz = 1.0 / timestep
+    if not 0 < rate_hz <= physics_hz * (1 + 1e-9):
+        raise TwinError(
+            f"{what} = {rate_hz:g} Hz is not within (0, {physics_hz:g}] Hz, the physics rate "
+            f"({1e3 * timestep:g} ms steps) — choose a lower rate"
+        )
+    return max(1, round(physics_hz / rate_hz))
+
+
+def effective_rate(rate_hz: float, timestep: float, what: str) -> float:
+    """The rate a stage asked to run at `rate_hz` really runs at (see `period_steps`)."""
+    return 1.0 / (period_steps(rate_hz, timestep, what) * timestep)
 
 
 @dataclass(frozen=True)
@@ -56,26 +78,52 @@ class Command:
 
 
 class Sensor(Protocol):
-    name: str
-    rate_hz: float
+    """A measurement of the plant's truth, taken every period of its rate."""
 
-    def reset(self) -> None: ...
+    @property
+    def name(self) -> str:
+        """The key of its samples in `Sample.measurements`."""
+        ...
 
-    def measure(self, truth: PlantState) -> object: ...
+    @property
+    def rate_hz(self) -> float:
+        """The rate it asks for; the loop runs it at the nearest whole number of steps."""
+        ...
+
+    def reset(self) -> None:
+        """Forget everything of the last run (noise streams restart from their seeds)."""
+        ...
+
+    def measure(self, truth: PlantState) -> object:
+        """A sample of the plant's state now; None when the sensor dropped out."""
+        ...
 
 
 class Estimator(Protocol):
-    def reset(self) -> None: ...
+    """What the rig would know of the tube, from its sensors and the currents it commanded."""
+
+    def reset(self) -> None:
+        """Forget the last run: filters back to their initial beliefs."""
+        ...
 
     def update(
         self, time: float, measurements: Mapping[str, object], currents: np.ndarray
-    ) -> Estimate: ...
+    ) -> Estimate:
+        """The estimate at `time` (s) from each sensor's latest sample (by sensor name) and
+        the coil currents (3,) A now flowing. A non-finite estimate counts as divergence."""
+        ...
 
 
 class Controller(Protocol):
-    def reset(self) -> None: ...
+    """Turns the estimate into the next command, every control period."""
 
-    def update(self, time: float, estimate: Estimate) -> Command: ...
+    def reset(self) -> None:
+        """Forget the last run: integrators and programmes back to their start."""
+        ...
+
+    def update(self, time: float, estimate: Estimate) -> Command:
+        """The command for `time` (s); it holds until the next control tick."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -106,13 +154,27 @@ class Health:
     mujoco_warnings: dict[str, int] = field(default_factory=dict)
     wall_seconds: float = 0.0
     sim_seconds: float = 0.0
+    rates: dict[str, float] = field(default_factory=dict)  # effective, Hz, by stage
+
+    def problems(self) -> list[str]:
+        """Why the run is not to be trusted, one phrase each; empty when it is healthy."""
+        found = [self.stopped] if self.stopped else []
+        if self.non_finite and not self.stopped:
+            found.append("the plant's state became non-finite")
+        if not self.ticks:
+            found.append("no samples were recorded: the run is shorter than a control period")
+        found += [f"MuJoCo warned {n}× '{name}'" for name, n in self.mujoco_warnings.items()]
+        if self.past_stop_ticks:
+            found.append(f"flexures past their stops on {self.past_stop_ticks} ticks")
+        return found
 
     def as_dict(self) -> dict[str, object]:
         ticks = max(self.ticks, 1)
+        problems = self.problems()
         return {
-            "ok": not (
-                self.non_finite or self.mujoco_warnings or self.past_stop_ticks or self.stopped
-            ),
+            "ok": not problems,
+            "problems": problems,
+            "samples": self.ticks,
             "non_finite": self.non_finite,
             "stopped_early": self.stopped,
             "diverged_fraction": self.diverged_ticks / ticks,
@@ -124,10 +186,17 @@ class Health:
             "past_stop_fraction": self.past_stop_ticks / ticks,
             "worst_stop_ratio": self.worst_stop_ratio,
             "real_time_factor": self.sim_seconds / self.wall_seconds if self.wall_seconds else 0.0,
+            "rates_hz": dict(self.rates),
         }
 
 
 class SimLoop:
+    """Steps the plant every physics step, each sensor every `period_steps` of its rate, and
+    the estimator, controller and recorder every control period.
+
+    `keep_samples` bounds the recorded samples to the latest N (None keeps them all): a run
+    that goes on until it is stopped, such as the viewer's free steering, sets it."""
+
     def __init__(
         self,
         plant: Plant,
@@ -136,17 +205,33 @@ class SimLoop:
         control_hz: float,
         sensors: tuple[Sensor, ...] = (),
         stop_on_divergence: bool = True,
+        keep_samples: int | None = None,
     ) -> None:
         self.plant = plant
         self.estimator = estimator
         self.controller = controller
         self.sensors = sensors
         self.stop_on_divergence = stop_on_divergence
-        self._control_steps = max(1, round(1.0 / (control_hz * plant.timestep)))
+        self.keep_samples = keep_samples
+        self._control_steps = period_steps(control_hz, plant.timestep, "the control rate")
         self._sensor_steps = {
-            s.name: max(1, round(1.0 / (s.rate_hz * plant.timestep))) for s in sensors
+            s.name: period_steps(s.rate_hz, plant.timestep, f"the {s.name} rate") for s in sensors
         }
         self.reset()
+
+    @property
+    def rates(self) -> dict[str, float]:
+        """The effective rate of each stage, Hz: what the loop really runs."""
+        dt = self.plant.timestep
+        return {
+            "physics": 1.0 / dt,
+            "control": 1.0 / (self._control_steps * dt),
+            **{name: 1.0 / (steps * dt) for name, steps in self._sensor_steps.items()},
+        }
+
+    @property
+    def control_period(self) -> float:
+        return self._control_steps * self.plant.timestep
 
     @property
     def time(self) -> float:
@@ -160,8 +245,10 @@ class SimLoop:
             sensor.reset()
         self._step = 0
         self._measurements: dict[str, object] = {}
-        self.samples: list[Sample] = []
-        self.health = Health()
+        self.samples: MutableSequence[Sample] = (
+            [] if self.keep_samples is None else deque(maxlen=self.keep_samples)
+        )
+        self.health = Health(rates=self.rates)
 
     def run(self, duration: float, on_sample: Callable[[Sample], None] | None = None) -> bool:
         """Advance by `duration` seconds of simulated time; False if the plant blew up."""
@@ -199,6 +286,11 @@ class SimLoop:
             self.health.non_finite = True
             self.health.stopped = "the plant's state became non-finite"
             return None
+        if self.plant.was_reset():
+            self.health.stopped = (
+                f"MuJoCo reset the state (bad acceleration) before t = {self.time:.3f} s"
+            )
+            return None
         estimate = self.estimator.update(truth.time, self._measurements, truth.currents)
         if not estimate.finite:
             return self._diverged(truth)
@@ -209,13 +301,14 @@ class SimLoop:
         self._count(sample)
         return sample
 
-    def _diverged(self, truth: PlantState) -> None:
+    def _diverged(self, truth: PlantState) -> Sample | None:
         """A non-finite estimate: stop, or restart the estimator and hold the currents."""
         self.health.diverged_ticks += 1
         if self.stop_on_divergence:
             self.health.stopped = f"the estimator diverged at t = {truth.time:.3f} s"
         else:
             self.estimator.reset()
+        return None
 
     def _count(self, sample: Sample) -> None:
         h = self.health

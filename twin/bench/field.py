@@ -6,10 +6,19 @@ Times B + ∂B/∂p at one point (what the plant asks each physics step, per mag
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
+
 import numpy as np
 
 from twin.bench.timing import emit, us_per_call
-from twin.field import BiotSavartField, currents_for_field, load_calibration, load_coils
+from twin.field import (
+    BiotSavartField,
+    FieldSource,
+    currents_for_field,
+    load_calibration,
+    load_coils,
+)
 
 BATCH = 100_000
 
@@ -24,17 +33,18 @@ def run(as_json: bool) -> None:
     currents = np.array([12.0, -6.0, 3.0])
     wanted = np.array([0.010, 0.004, -0.006])  # 12 mT, inside the limits
     limits = coils.current_limits
-    cases = [
+    cases: list[tuple[str, int, Callable[[FieldSource], object]]] = [
         ("B + dB/dp, 1 point", 1, lambda m: m.field_and_gradient(point, currents)),
         (f"B + dB/dp, {BATCH:g} points", BATCH, lambda m: m.field_and_gradient(batch, currents)),
         ("inverse, 1 point", 1, lambda m: currents_for_field(m, wanted, point[0], limits)),
     ]
     rows = []
     for name, points, call in cases:
-        fast = us_per_call(lambda call=call: call(fitted))
-        # The truth takes seconds for the big batch: time it once, after one warm-up call.
-        once = {"min_seconds": 0.0, "repeats": 1} if points > 1 else {}
-        slow = us_per_call(lambda call=call: call(truth), **once)
+        fast = us_per_call(partial(call, fitted))
+        if points > 1:  # the truth takes seconds here: time it once, after one warm-up call
+            slow = us_per_call(partial(call, truth), min_seconds=0.0, repeats=1)
+        else:
+            slow = us_per_call(partial(call, truth))
         rows.append(
             {
                 "case": name,

@@ -8,6 +8,8 @@ mj_step loop on the same model and state.
 
 from __future__ import annotations
 
+from functools import partial
+
 import mujoco
 import numpy as np
 
@@ -15,7 +17,7 @@ from twin.bench.timing import emit, us_per_call
 from twin.design import load_design
 from twin.field import currents_for_field, load_calibration, load_coils
 from twin.model.assets import SHIPPED_DESIGNS
-from twin.model.chain import FIDELITIES, build_chain
+from twin.model.chain import FIDELITIES, Fidelity, build_chain
 from twin.model.mjcf import ModelOptions
 from twin.plant import Plant
 
@@ -23,7 +25,7 @@ FIELD = np.array([0.0, 0.0, 25e-3])  # T: across the horizontal tube, lifting it
 TIP_MOMENT = np.array([0.0, 1e-3, 0.0])  # N·m, for tools that load a bare model
 
 
-def loaded_plant(design: str, fidelity: str) -> Plant:
+def loaded_plant(design: str, fidelity: Fidelity) -> Plant:
     field = load_calibration()
     plant = Plant(
         build_chain(load_design(design)), design, ModelOptions(fidelity, "horizontal"), field
@@ -35,7 +37,7 @@ def loaded_plant(design: str, fidelity: str) -> Plant:
     return plant
 
 
-def loaded_model(design: str, fidelity: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+def loaded_model(design: str, fidelity: Fidelity) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """A bare model on its stops under gravity and a constant tip moment."""
     plant = Plant(
         build_chain(load_design(design)),
@@ -58,7 +60,7 @@ def run(as_json: bool) -> None:
             active = int(
                 np.count_nonzero(data.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
             )
-            bare_us = us_per_call(lambda m=model, d=data: mujoco.mj_step(m, d))
+            bare_us = us_per_call(partial(mujoco.mj_step, model, data))
             rows.append(
                 {
                     "model": f"{design}_{fidelity}",

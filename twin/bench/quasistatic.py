@@ -61,7 +61,12 @@ def _bench(chain: Chain, case: Case) -> dict[str, object]:
     cold = model.solve(field)
     if not cold.converged:
         raise RuntimeError(f"{case.name}: the cold solve did not converge")
-    cold_us = us_per_call(lambda: (model.reset(), model.solve(field)))
+
+    def cold_solve() -> None:
+        model.reset()
+        model.solve(field)
+
+    cold_us = us_per_call(cold_solve)
 
     model.solve(warm_fields[-1])
     warm_iterations: list[int] = []

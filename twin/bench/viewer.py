@@ -102,7 +102,11 @@ def draw_cost(viewer: Viewer) -> float:
 
 def run(as_json: bool) -> None:
     scenario = load_scenario(SCENARIO).model_copy(update={"duration_s": SIM_SECONDS})
-    alone, shown, frames, gui, isolated = [], [], [], [], []
+    alone: list[Run] = []
+    shown: list[Run] = []
+    frames: list[float] = []
+    gui: list[float] = []
+    isolated: list[float] = []
     # viser prints its banner to stdout whatever it is told; keep stdout for the figures.
     with contextlib.redirect_stdout(sys.stderr):
         for _ in range(ROUNDS):

@@ -39,9 +39,9 @@ def square_path(amplitude: float, period: float) -> Path:
     return path
 
 
-def line_path(amplitude: float, period: float, slope: float) -> Path:
-    """Back and forth along z = slope·y through the centre, ±amplitude along the line."""
-    angle = math.pi / 2 if math.isinf(slope) else math.atan(slope)
+def line_path(amplitude: float, period: float, angle: float) -> Path:
+    """Back and forth through the centre along the direction `angle` (rad, from y towards z),
+    ±amplitude along the line."""
     direction = np.array([math.cos(angle), math.sin(angle)])
 
     def path(t: float) -> np.ndarray:

@@ -10,9 +10,10 @@ from O, travels the cut width w_c before it touches the opposite wall at B, so
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass, fields
 
 from twin.design.tube import Design
+from twin.errors import TwinError
 
 FOS_WARNING = 1.5
 
@@ -36,6 +37,25 @@ class Mechanics:
 
 
 def mechanics(d: Design) -> Mechanics:
+    """Eqs. 1-6 for a design; a TwinError if its numbers are out of a float's reach.
+
+    Designs loaded from files are bounded so that this never happens; designs built in code
+    (scaled, replaced) are checked here, so that no NaN or infinity reaches a report or a model.
+    """
+    try:
+        m = _mechanics(d)
+    except (OverflowError, ValueError, ZeroDivisionError) as error:
+        raise TwinError(f"design {d.name}: Eqs. 1-6 cannot be evaluated ({error})") from None
+    for field, value in zip(fields(m), astuple(m), strict=True):
+        if not (math.isfinite(value) and value > 0):
+            raise TwinError(
+                f"design {d.name}: {field.name} comes out as {value!r} — a value of the design "
+                "is out of range"
+            )
+    return m
+
+
+def _mechanics(d: Design) -> Mechanics:
     I_p = d.w**3 * d.t / 12  # Eq. 6 text: I_2^y = I_3^z = w³t/12
     I_a = d.w * d.t**3 / 12  # I_2^z = I_3^y = wt³/12
     J = I_p + I_a  # J_i^x = I_i^y + I_i^z

@@ -7,6 +7,7 @@ the package uses.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,21 @@ from twin.datafile import load_data
 from twin.errors import TwinError
 from twin.paths import DESIGNS
 
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+# Physical bounds wide enough for any tube anyone would make, tight enough that no product
+# of them in Eqs. 1-6 overflows or underflows a float. Strict: numbers only (an integer
+# literal stands for a float), never a string or a boolean, never NaN or infinity.
+Millimetres = Annotated[float, Field(ge=0.01, le=1000, allow_inf_nan=False)]  # 10 µm to 1 m
+Micrometres = Annotated[float, Field(ge=0.1, le=100_000, allow_inf_nan=False)]
+Angle = Annotated[float, Field(gt=0, lt=180, allow_inf_nan=False)]
+Modulus = Annotated[float, Field(ge=0.001, le=2000, allow_inf_nan=False)]  # GPa, gels to diamond
+Strength = Annotated[float, Field(ge=0.1, le=100_000, allow_inf_nan=False)]  # MPa
+Density = Annotated[float, Field(ge=1, le=100_000, allow_inf_nan=False)]  # kg/m³
+Moment = Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)]  # A·m² per magnet
+Grams = Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)]
+CoreAngle = Annotated[float, Field(ge=-360, le=360, allow_inf_nan=False)]
+Name = Annotated[str, Field(min_length=1, max_length=200)]
+MIN_STATION_GAP = 0.1e-3  # m between FBG stations
+MIN_CORE_SEPARATION_DEG = 1.0  # between outer-core directions
 
 
 class _Strict(BaseModel):
@@ -26,49 +41,52 @@ class _Strict(BaseModel):
 
 
 class _Tube(_Strict):
-    outer_radius_mm: Positive
-    inner_radius_mm: Positive
-    length_mm: Positive
-    segments: Annotated[int, Field(ge=1)]
+    outer_radius_mm: Millimetres
+    inner_radius_mm: Millimetres
+    length_mm: Millimetres
+    segments: Annotated[int, Field(ge=1, le=1000)]
 
 
 class _Flexure(_Strict):
-    length_mm: Positive
-    width_um: Positive
-    cut_width_um: Positive
-    cut_angle_deg: Annotated[float, Field(gt=0, lt=180)]
+    length_mm: Millimetres
+    width_um: Micrometres
+    cut_width_um: Micrometres
+    cut_angle_deg: Angle
 
 
 class _Material(_Strict):
-    name: str
-    youngs_modulus_GPa: Positive
-    poisson_ratio: Annotated[float, Field(gt=0, lt=0.5)]
-    yield_strength_MPa: Positive
-    density_kg_m3: Positive
+    name: Name
+    youngs_modulus_GPa: Modulus
+    poisson_ratio: Annotated[float, Field(gt=0, lt=0.5, allow_inf_nan=False)]
+    yield_strength_MPa: Strength
+    density_kg_m3: Density
 
 
 class _Magnets(_Strict):
-    count: Annotated[int, Field(ge=1)]
-    dipole_moment_Am2: Positive
-    mass_g: Positive
-    outer_diameter_mm: Positive
-    inner_diameter_mm: Positive
-    thickness_mm: Positive
+    count: Annotated[int, Field(ge=1, le=100)]
+    dipole_moment_Am2: Moment
+    mass_g: Grams
+    outer_diameter_mm: Millimetres
+    inner_diameter_mm: Millimetres
+    thickness_mm: Millimetres
 
 
 class _Camera(_Strict):
-    diameter_mm: Positive
-    fov_deg: Annotated[float, Field(gt=0, lt=180)]
+    diameter_mm: Millimetres
+    fov_deg: Angle
 
 
 class _Fibre(_Strict):
-    core_radius_um: Positive
-    outer_core_angles_deg: Annotated[list[float], Field(min_length=2)]
-    station_arc_mm: Annotated[list[Positive], Field(min_length=2)]
+    core_radius_um: Micrometres
+    outer_core_angles_deg: Annotated[
+        list[CoreAngle],
+        Field(min_length=2, max_length=32),
+    ]
+    station_arc_mm: Annotated[list[Millimetres], Field(min_length=2, max_length=1000)]
 
 
 class _DesignFile(_Strict):
-    name: str
+    name: Name
     tube: _Tube
     flexure: _Flexure
     material: _Material
@@ -195,11 +213,42 @@ def check_buildable(d: Design, source: str | Path) -> None:
             "fibre.core_radius_um must be smaller than the tube's inner radius",
         ),
         (
-            any(s >= d.L for s in d.fibre_stations)
-            or list(d.fibre_stations) != sorted(d.fibre_stations),
-            "fibre.station_arc_mm must be increasing and inside the tube length",
+            any(b - a < MIN_STATION_GAP for a, b in itertools.pairwise(d.fibre_stations)),
+            "fibre.station_arc_mm must be strictly increasing, at least "
+            f"{1e3 * MIN_STATION_GAP:g} mm apart (coincident stations measure nothing new)",
+        ),
+        (
+            # The FBG's gauge is one segment long (twin.sensors.fbg), centred on its station.
+            d.fibre_stations[0] < pitch or d.fibre_stations[-1] > d.L - pitch,
+            f"fibre.station_arc_mm must lie at least {1e3 * pitch:.3f} mm (half a segment) "
+            f"inside tube.length_mm {1e3 * d.L:g}",
+        ),
+        (
+            _coincident_cores(d.fibre_core_angles),
+            "fibre.outer_core_angles_deg must be distinct, at least "
+            f"{MIN_CORE_SEPARATION_DEG:g}° apart around the fibre",
+        ),
+        (
+            _collinear_cores(d.fibre_core_angles),
+            "fibre.outer_core_angles_deg must not all lie on one diameter: the cores then "
+            "cannot tell bending across it — add a core off that line",
         ),
     ]
     for failed, message in problems:
         if failed:
             raise TwinError(f"{source}: {message}")
+
+
+def _separations(angles: tuple[float, ...]) -> list[float]:
+    """Angular distance (rad, 0 to π) of every pair of core directions."""
+    return [abs(math.remainder(a - b, 2 * math.pi)) for a, b in itertools.combinations(angles, 2)]
+
+
+def _coincident_cores(angles: tuple[float, ...]) -> bool:
+    return min(_separations(angles)) < math.radians(MIN_CORE_SEPARATION_DEG)
+
+
+def _collinear_cores(angles: tuple[float, ...]) -> bool:
+    """All core directions on one line through the centre: the strain fit is singular."""
+    tolerance = math.sin(math.radians(MIN_CORE_SEPARATION_DEG))
+    return all(abs(math.sin(sep)) < tolerance for sep in _separations(angles))

@@ -10,6 +10,7 @@ coil file's hash so that a test can refit it and see that it is current.
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
@@ -18,6 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from twin.atomic import write_text
+from twin.datafile import read_bytes
 from twin.errors import TwinError, validation_message
 from twin.field.biot_savart import BiotSavartField
 from twin.field.coils import CoilSystem
@@ -28,6 +30,7 @@ from twin.paths import CALIBRATION
 FORMAT = "twin-field-calibration/1"
 DEFAULT_FILE = CALIBRATION / "pacmag.json"
 MAX_DEGREE = 12  # beyond it the fit only follows the probe noise (see tools/field_error_table.py)
+MAX_DESIGN_CELLS = 50_000_000  # of the least-squares matrix: 400 MB, the default plan's is 2e6
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,10 @@ def calibrate(coils: CoilSystem, plan: CalibrationPlan) -> Calibration:
         raise TwinError(f"degree {plan.degree} must be between 1 and {MAX_DEGREE}")
     if plan.current_vectors < 3:
         raise TwinError("a calibration needs at least 3 current vectors, one per pair")
+    try:  # the same bounds a calibration file is read with: finite noise, a usable seed
+        _Plan.model_validate(_plan_document(plan))
+    except ValidationError as error:
+        raise TwinError(validation_message(error, "calibration plan")) from None
     # Each point fixes at most the 3 components of each pair's field there.
     if 3 * plan.points < basis_size(plan.degree):
         raise TwinError(
@@ -108,7 +115,16 @@ def calibrate(coils: CoilSystem, plan: CalibrationPlan) -> Calibration:
             f"{plan.points} points give {3 * plan.points} field components — measure more "
             "points or lower the degree"
         )
+    cells = 3 * plan.points * plan.current_vectors * 3 * basis_size(plan.degree)
+    if cells > MAX_DESIGN_CELLS:
+        raise TwinError(
+            f"{plan.points} points × {plan.current_vectors} current vectors at degree "
+            f"{plan.degree} make a {cells:.3g}-cell least-squares problem (at most "
+            f"{MAX_DESIGN_CELLS:.0g}) — measure fewer points or current vectors"
+        )
     coefficients, residual = fit(measure(coils, plan), plan.degree, coils.bounding_radius)
+    if not (np.isfinite(coefficients).all() and np.isfinite(residual)):
+        raise TwinError("the calibration fit came out non-finite — check the plan's noise options")
     field = FittedField(
         coefficients,
         plan.degree,
@@ -126,64 +142,84 @@ def check_current(calibration: Calibration, coils: CoilSystem, source: str | Pat
         )
 
 
+# The file's schema, strict both ways (`read_calibration` and `save_calibration`): numbers
+# only (an integer literal stands for a float), never NaN or infinity, in bounds that keep the
+# expansion's unscaling (reference_radius ** -degree) and the plan's arrays far from a float's
+# or the memory's limits.
+Metres = Annotated[float, Field(ge=1e-4, le=100, allow_inf_nan=False)]
+Coefficient = Annotated[float, Field(ge=-1e3, le=1e3, allow_inf_nan=False)]  # T/A
+Text = Annotated[str, Field(max_length=1000)]
+
+
 class _Plan(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
     degree: Annotated[int, Field(ge=1, le=MAX_DEGREE)]
-    points: Annotated[int, Field(ge=1)]
-    current_vectors: Annotated[int, Field(ge=3)]
-    probe_noise_T: Annotated[float, Field(ge=0)]
-    position_error_m: Annotated[float, Field(ge=0)]
-    seed: int
+    points: Annotated[int, Field(ge=1, le=1_000_000)]
+    current_vectors: Annotated[int, Field(ge=3, le=10_000)]
+    probe_noise_T: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+    position_error_m: Annotated[float, Field(ge=0, le=0.1, allow_inf_nan=False)]
+    seed: Annotated[int, Field(ge=0, lt=2**63)]
 
 
 class _File(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
-    format: str
-    coils_name: str
-    coils_sha256: str
+    format: Text
+    coils_name: Text
+    coils_sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
     plan: _Plan
-    reference_radius_m: Annotated[float, Field(gt=0)]
-    workspace_radius_m: Annotated[float, Field(gt=0)]
-    workspace_height_m: Annotated[float, Field(gt=0)]
-    residual_rms_T: Annotated[float, Field(ge=0)]
-    coefficients_T_per_A: Annotated[list[list[float]], Field(min_length=3, max_length=3)]
+    reference_radius_m: Metres
+    workspace_radius_m: Metres
+    workspace_height_m: Metres
+    residual_rms_T: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False)]
+    coefficients_T_per_A: Annotated[
+        list[Annotated[list[Coefficient], Field(max_length=basis_size(MAX_DEGREE))]],
+        Field(min_length=3, max_length=3),
+    ]
 
 
-def save_calibration(c: Calibration, path: Path = DEFAULT_FILE) -> None:
-    f, plan = c.field, c.plan
+def _plan_document(plan: CalibrationPlan) -> dict[str, object]:
+    return {
+        "degree": plan.degree,
+        "points": plan.points,
+        "current_vectors": plan.current_vectors,
+        "probe_noise_T": plan.probe_noise,
+        "position_error_m": plan.position_error,
+        "seed": plan.seed,
+    }
+
+
+def save_calibration(c: Calibration, path: Path, overwrite: bool = False) -> None:
+    """Write a calibration, after checking it against the schema it will be read with;
+    `overwrite` lets it replace a file twin did not write (the shipped one)."""
+    f = c.field
     document = {
         "format": FORMAT,
         "coils_name": c.coils_name,
         "coils_sha256": c.coils_sha256,
-        "plan": {
-            "degree": plan.degree,
-            "points": plan.points,
-            "current_vectors": plan.current_vectors,
-            "probe_noise_T": plan.probe_noise,
-            "position_error_m": plan.position_error,
-            "seed": plan.seed,
-        },
+        "plan": _plan_document(c.plan),
         "reference_radius_m": f.reference_radius,
         "workspace_radius_m": f.workspace_radius,
         "workspace_height_m": f.workspace_height,
         "residual_rms_T": c.residual_rms,
         "coefficients_T_per_A": f.coefficients.tolist(),
     }
-    write_text(Path(path), json.dumps(document, indent=1) + "\n")
+    try:
+        _File.model_validate(document)
+    except ValidationError as error:
+        raise TwinError(f"refusing to write {validation_message(error, path)}") from None
+    write_text(Path(path), json.dumps(document, indent=1, allow_nan=False) + "\n", overwrite)
 
 
 def read_calibration(path: str | Path | None = None, strict: bool = False) -> Calibration:
+    """A calibration file, checked; every way it can be bad is one TwinError line."""
     path = Path(path) if path is not None else DEFAULT_FILE
-    try:
-        raw = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise TwinError(f"calibration {path} does not exist — run `twin field fit`") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise TwinError(f"calibration {path} cannot be read: {error}") from None
+    raw = _read_json(path)
     try:
         f = _File.model_validate(raw)
     except ValidationError as error:
         raise TwinError(validation_message(error, path)) from None
+    except RecursionError:
+        raise TwinError(f"calibration {path} is nested too deeply to be one") from None
     p = f.plan
     if f.format != FORMAT:
         raise TwinError(f"{path}: format '{f.format}' is not {FORMAT} — run `twin field fit`")
@@ -191,18 +227,57 @@ def read_calibration(path: str | Path | None = None, strict: bool = False) -> Ca
         raise TwinError(
             f"{path}: each pair needs {basis_size(p.degree)} coefficients for degree {p.degree}"
         )
-    field = FittedField(
-        np.array(f.coefficients_T_per_A),
-        p.degree,
-        f.reference_radius_m,
-        f.workspace_radius_m,
-        f.workspace_height_m,
-        strict=strict,
-    )
+    for pair, row in enumerate(f.coefficients_T_per_A):
+        if not any(row):
+            raise TwinError(
+                f"{path}: 'coefficients_T_per_A.{pair}' are all zero: pair {pair + 1} would "
+                "make no field — run `twin field fit`"
+            )
+    try:
+        field = FittedField(
+            np.array(f.coefficients_T_per_A, dtype=float),
+            p.degree,
+            f.reference_radius_m,
+            f.workspace_radius_m,
+            f.workspace_height_m,
+            strict=strict,
+        )
+    except (ValueError, TypeError, MemoryError, OverflowError, FloatingPointError) as error:
+        raise TwinError(f"{path}: the field model cannot be built: {_one_line(error)}") from None
     plan = CalibrationPlan(
         p.degree, p.points, p.current_vectors, p.probe_noise_T, p.position_error_m, p.seed
     )
     return Calibration(field, plan, f.coils_name, f.coils_sha256, f.residual_rms_T)
+
+
+def _read_json(path: Path) -> object:
+    """The parsed JSON of a calibration file, or a one-line TwinError naming the file."""
+    if not path.exists() and not path.is_symlink():
+        raise TwinError(f"calibration {path} does not exist — run `twin field fit`")
+    data = read_bytes(path, "calibration")  # the data files' rule: a regular file, not huge
+    try:
+        return json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise TwinError(f"calibration {path} cannot be read: it is not UTF-8 text") from None
+    except json.JSONDecodeError as error:
+        raise TwinError(f"calibration {path} cannot be read: {_one_line(error)}") from None
+    except RecursionError:
+        raise TwinError(
+            f"calibration {path} cannot be read: its JSON is nested too deeply"
+        ) from None
+    except ValueError as error:  # an integer past Python's limit on digits
+        raise TwinError(
+            f"calibration {path} cannot be read: an integer has more than "
+            f"{sys.get_int_max_str_digits()} digits"
+            if "digits" in str(error)
+            else f"calibration {path} cannot be read: {_one_line(error)}"
+        ) from None
+    except (TypeError, MemoryError) as error:
+        raise TwinError(f"calibration {path} cannot be read: {_one_line(error)}") from None
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split()) or type(error).__name__
 
 
 def load_calibration(path: str | Path | None = None, strict: bool = False) -> FittedField:

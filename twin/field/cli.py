@@ -5,13 +5,18 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from twin import atomic
 from twin.errors import TwinError
 
+if TYPE_CHECKING:  # the commands import the field package lazily, to start fast
+    from twin.field.source import FieldSource
+
 app = typer.Typer(no_args_is_help=True)
+MAX_POINTS = 1_000_000  # held-out or probe points: ~1 GB of work arrays at most
 
 CoilsOption = Annotated[
     Path | None, typer.Option("--coils", help="Coil-system file (default: the shipped PaCMag).")
@@ -36,19 +41,29 @@ def fit(
     seed: Annotated[int, typer.Option(help="Seed of the synthetic measurements.")] = 1,
     coils: CoilsOption = None,
     out: Annotated[Path | None, typer.Option(help="Calibration file to write.")] = None,
+    replace_shipped: Annotated[
+        bool, typer.Option("--replace-shipped", help="Rewrite the shipped calibration instead.")
+    ] = False,
 ) -> None:
     """(Re)build the calibration: synthetic probe measurements, then a least-squares fit."""
     from twin.field.calibration import DEFAULT_FILE, CalibrationPlan, calibrate, save_calibration
     from twin.field.coils import load_coils
 
-    if not (probe_noise_mT >= 0 and position_error_mm >= 0 and points >= 1):
-        raise TwinError("--points must be >= 1 and the noise options finite and >= 0")
+    if (out is None) == (not replace_shipped):
+        raise TwinError("give --out FILE, or --replace-shipped to rewrite the shipped calibration")
+    check_bounds("--points", points, 1, MAX_POINTS)
+    check_bounds("--current-vectors", current_vectors, 3, 1000)
+    check_bounds("--degree", degree, 1, 12)
+    check_bounds("--probe-noise-mT", probe_noise_mT, 0, 100)
+    check_bounds("--position-error-mm", position_error_mm, 0, 100)
+    check_bounds("--seed", seed, 0, 2**32 - 1)
+    path = DEFAULT_FILE if out is None else out
+    atomic.check_replaceable(path, "file", overwrite=replace_shipped)  # before the fit's work
     plan = CalibrationPlan(
         degree, points, current_vectors, probe_noise_mT * 1e-3, position_error_mm * 1e-3, seed
     )
     calibration = calibrate(load_coils(coils), plan)
-    path = out or DEFAULT_FILE
-    save_calibration(calibration, path)
+    save_calibration(calibration, path, overwrite=replace_shipped)
     typer.echo(
         f"wrote {path}: degree {degree}, {points} points × {current_vectors} current vectors, "
         f"RMS residual {1e3 * calibration.residual_rms:.4f} mT"
@@ -67,8 +82,7 @@ def validate(
     from twin.field.coils import load_coils
     from twin.field.validation import compare
 
-    if points < 2:
-        raise TwinError("--points must be at least 2")
+    check_bounds("--points", points, 2, MAX_POINTS)
     system = load_coils(coils)
     path = calibration or DEFAULT_FILE
     fitted = read_calibration(path)
@@ -105,6 +119,7 @@ def field_map(
 
     system = load_coils(coils)
     amps = parse_currents(currents, system.current_limits.tolist())
+    model: FieldSource
     if truth:
         model = BiotSavartField(system)
     else:
@@ -127,3 +142,9 @@ def parse_currents(text: str, limits: list[float]) -> list[float]:
         if abs(amp) > limit:
             raise TwinError(f"--currents: {amp:g} A on pair {pair} exceeds its {limit:g} A limit")
     return amps
+
+
+def check_bounds(option: str, value: float, low: float, high: float) -> None:
+    """A numeric option must be finite and within [low, high]; NaN fails every comparison."""
+    if not low <= value <= high:
+        raise TwinError(f"{option} must be between {low:g} and {high:g} (got {value:g})")

@@ -20,7 +20,12 @@ from twin.datafile import load_data
 from twin.errors import TwinError
 from twin.paths import COILS
 
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+# Strict numbers (an integer literal stands for a float; no strings, booleans, NaN or
+# infinity) in physical bounds wide enough for any coil system one might build, tight enough
+# that the Biot-Savart sums and the field expansion stay far from a float's limits.
+Millimetres = Annotated[float, Field(ge=0.1, le=10_000, allow_inf_nan=False)]  # up to 10 m
+Amperes = Annotated[float, Field(gt=0, le=100_000, allow_inf_nan=False)]
+Text = Annotated[str, Field(min_length=1, max_length=1000)]
 AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -29,18 +34,18 @@ class _Strict(BaseModel):
 
 
 class _Frame(_Strict):
-    description: str
+    description: Text
 
 
 class _Workspace(_Strict):
-    radius_mm: Positive
-    height_mm: Positive
+    radius_mm: Millimetres
+    height_mm: Millimetres
 
 
 class _Amplifier(_Strict):
-    model: str
-    continuous_current_A: Positive
-    peak_current_A: Positive
+    model: Text
+    continuous_current_A: Amperes
+    peak_current_A: Amperes
 
 
 class _Truth(_Strict):
@@ -49,19 +54,19 @@ class _Truth(_Strict):
 
 
 class _Pair(_Strict):
-    name: str
+    name: Text
     axis: Literal["x", "y", "z"]
-    mean_radius_mm: Positive
-    spacing_mm: Positive
-    turns_per_coil: Annotated[int, Field(ge=1)]
-    winding_width_mm: Positive
-    winding_depth_mm: Positive
-    channel: Annotated[int, Field(ge=1)]
-    current_limit_A: Positive
+    mean_radius_mm: Millimetres
+    spacing_mm: Millimetres
+    turns_per_coil: Annotated[int, Field(ge=1, le=1_000_000)]
+    winding_width_mm: Millimetres
+    winding_depth_mm: Millimetres
+    channel: Annotated[int, Field(ge=1, le=3)]
+    current_limit_A: Amperes
 
 
 class _CoilFile(_Strict):
-    name: str
+    name: Text
     frame: _Frame
     workspace: _Workspace
     amplifier: _Amplifier
@@ -130,6 +135,12 @@ def load_coils(path: str | Path | None = None) -> CoilSystem:
     """Load and check a coil-system file; the shipped PaCMag file by default."""
     path = Path(path) if path is not None else COILS / "pacmag.toml"
     parsed, data = load_data(path, _CoilFile, "coil")
+    amplifier = parsed.amplifier
+    if amplifier.continuous_current_A > amplifier.peak_current_A:
+        raise TwinError(
+            f"{path}: amplifier.continuous_current_A {amplifier.continuous_current_A:g} exceeds "
+            f"amplifier.peak_current_A {amplifier.peak_current_A:g}"
+        )
     coils = _to_si(parsed, hashlib.sha256(data).hexdigest())
     check_coils(coils, parsed.amplifier.peak_current_A, path)
     return coils
@@ -167,6 +178,8 @@ def _to_si(f: _CoilFile, sha256: str) -> CoilSystem:
 def check_coils(c: CoilSystem, peak_current: float, source: str | Path) -> None:
     """Reject coil systems that cannot be built or whose field the expansion cannot represent."""
     pairs = c.pairs
+    if len({p.name for p in pairs}) != len(pairs):
+        raise TwinError(f"{source}: the three pairs need distinct names")
     if sorted(p.axis for p in pairs) != [0, 1, 2]:
         raise TwinError(f"{source}: the three pairs need the axes x, y and z, one each")
     if sorted(p.channel for p in pairs) != [1, 2, 3]:

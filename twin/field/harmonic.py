@@ -39,7 +39,10 @@ def derivative(poly: np.ndarray, axis: int) -> np.ndarray:
 
 
 def laplacian(poly: np.ndarray) -> np.ndarray:
-    return sum(derivative(derivative(poly, axis), axis) for axis in range(poly.ndim))
+    out = np.zeros_like(poly)
+    for axis in range(poly.ndim):
+        out += derivative(derivative(poly, axis), axis)
+    return out
 
 
 def harmonic_polynomials(degree: int) -> list[np.ndarray]:

@@ -51,6 +51,6 @@ def write_assets(out: Path) -> list[Path]:
     for relative, text in generated_files().items():
         path = out / relative
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_text(path, text)
+        write_text(path, text, overwrite=True)  # the asset tool regenerates shipped files
         written.append(path)
     return written

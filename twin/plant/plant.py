@@ -134,5 +134,9 @@ class Plant:
         counts = [self.data.warning[i].number for i in range(len(WARNINGS))]
         return {name: int(n) for name, n in zip(WARNINGS, counts, strict=True) if n}
 
+    def was_reset(self) -> bool:
+        """MuJoCo resets the state on its own after a bad acceleration (time runs back)."""
+        return bool(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+
     def is_finite(self) -> bool:
         return bool(np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())

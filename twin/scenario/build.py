@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from twin.loop import SimLoop
+from twin.loop import SimLoop, period_steps
 from twin.scenario.closed_loop import build_closed_loop
 from twin.scenario.open_loop import build_open_loop
 from twin.scenario.parts import build_parts
@@ -11,6 +11,7 @@ from twin.scenario.schema import ClosedLoop, Scenario
 
 def build_loop(scenario: Scenario) -> SimLoop:
     parts = build_parts(scenario)
+    period_steps(scenario.rates.control_hz, parts.plant.timestep, "rates.control_hz")
     if isinstance(scenario.control, ClosedLoop):
         return build_closed_loop(parts, scenario)
     return build_open_loop(parts, scenario)

@@ -9,24 +9,27 @@ from dataclasses import replace
 import numpy as np
 
 from twin.controller.pi import Gains, OrientationPI
-from twin.controller.programme import FieldSchedule, line_path, square_path
+from twin.controller.programme import FieldSchedule
 from twin.controller.targets import plan_targets
 from twin.estimator.angles import tip_axis
 from twin.estimator.fusion import FusionEstimator, Noise
 from twin.estimator.model import ModelEstimator
-from twin.loop import SimLoop
+from twin.loop import SimLoop, effective_rate, period_steps
 from twin.model.mjcf import mount_position, mount_rotation
-from twin.quasistatic import QuasiStaticModel
+from twin.quasistatic import QuasiStaticModel, uniform_field
+from twin.scenario.checks import check_closed_loop_fields, check_path_in_workspace
 from twin.scenario.parts import Parts
 from twin.scenario.schema import ClosedLoop, Scenario
 from twin.sensors import (
     Calibration,
     FbgConfig,
+    FbgMeasurement,
     FbgSensor,
     Fibre,
     ShapeReconstruction,
     StereoVision,
     VisionConfig,
+    VisionShape,
     calibrate,
 )
 from twin.sensors.dropout import Dropout
@@ -43,6 +46,10 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     s, f = scenario.sensors, scenario.fusion
     rotation = mount_rotation(scenario.configuration)
     base = mount_position(parts.nominal, scenario.configuration)
+    dt = parts.plant.timestep
+    control_period = 1 / effective_rate(scenario.rates.control_hz, dt, "rates.control_hz")
+    for key in ("fbg_rate_hz", "vision_rate_hz"):
+        period_steps(getattr(s, key), dt, f"sensors.{key}")
     fbg = FbgSensor(
         parts.plant.chain,
         Fibre.from_design(parts.design),
@@ -71,6 +78,10 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     def model() -> QuasiStaticModel:
         return QuasiStaticModel(parts.nominal, scenario.fidelity, scenario.configuration)
 
+    tip = model().solve(uniform_field(np.zeros(3))).magnet_positions[0]
+    check_path_in_workspace(c, parts.coils, rotation)
+    check_closed_loop_fields(c, parts.field_map, tip, parts.limits)
+
     if s.calibrate_fbg:
         calibration = calibrate_fibre(
             parts, model(), fbg, vision, reconstruction, c.plan_field_mT * 1e-3
@@ -89,19 +100,13 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
             f.position_fbg_mm * 1e-3,
         ),
         Noise(*(math.radians(v) for v in _angle_noise(scenario))),
-        dt=1.0 / scenario.rates.control_hz,
-    )
-    amplitude = c.amplitude_mm * 1e-3
-    path = (
-        square_path(amplitude, c.period_s)
-        if c.shape == "square"
-        else line_path(amplitude, c.period_s, c.slope)
+        dt=control_period,
     )
     targets = plan_targets(
-        path,
+        c.path(),
         c.period_s,
         c.settle_s,
-        np.array(c.centre_mm) * 1e-3,
+        c.centre(),
         model(),
         base,
         rotation,
@@ -110,7 +115,7 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     controller = OrientationPI(
         targets,
         Gains(c.kp_Nm_per_rad_s, c.ki_Nm_per_rad_s2),
-        dt=1.0 / scenario.rates.control_hz,
+        dt=control_period,
         dipole=parts.nominal.magnet_count * parts.nominal.dipole_moment,
         hold_field=c.hold_field_mT * 1e-3,
         max_field=c.max_field_mT * 1e-3,
@@ -171,6 +176,10 @@ def calibrate_fibre(
     settled = [
         loop.samples[round((k + 1) * hold * CALIBRATION_RATE_HZ) - 1] for k in range(len(fields))
     ]
-    return calibrate(
-        reconstruction, [(s.measurements["fbg"], s.measurements["vision"]) for s in settled]
-    )
+    pairs = []
+    for s in settled:
+        fbg_sample, vision_sample = s.measurements["fbg"], s.measurements["vision"]
+        # Neither sensor drops samples during calibration: both are there at every tick.
+        assert isinstance(fbg_sample, FbgMeasurement) and isinstance(vision_sample, VisionShape)
+        pairs.append((fbg_sample, vision_sample))
+    return calibrate(reconstruction, pairs)

@@ -7,6 +7,7 @@ the tube at its base, y and z across it), whatever the configuration."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -15,11 +16,12 @@ from twin.estimator.angles import tip_angles
 from twin.loop import Estimate, Health, Sample
 from twin.model.mjcf import mount_rotation
 from twin.scenario.schema import Scenario
+from twin.sensors.vision import VisionShape
 
 MM = 1e3
 
 
-def analysed(samples: list[Sample], scenario: Scenario) -> list[Sample]:
+def analysed(samples: Sequence[Sample], scenario: Scenario) -> Sequence[Sample]:
     """The samples the metrics cover: a trajectory's settling hold is left out."""
     start = getattr(scenario.control, "settle_s", 0.0)
     return [s for s in samples if s.truth.time >= start]
@@ -36,16 +38,19 @@ def _stats(values: np.ndarray, scale: float) -> dict[str, float]:
     return {"mean": float(values.mean() * scale), "std": float(values.std() * scale)}
 
 
-def closed_loop_metrics(samples: list[Sample], scenario: Scenario) -> dict[str, Any]:
+def closed_loop_metrics(samples: Sequence[Sample], scenario: Scenario) -> dict[str, Any]:
     """Tracking errors against the target, and each estimate's error against the truth."""
     rotation = mount_rotation(scenario.configuration)
     truth = np.array([s.truth.tip_position for s in samples])
-    wanted = np.array([s.command.target.position for s in samples])
+    aims = [s.command.target for s in samples if s.command.target is not None]
+    assert len(aims) == len(samples), "every closed-loop command carries its target"
+    wanted = np.array([t.position for t in aims])
     fused = np.array([s.estimate.tip_position for s in samples])
     seen = [s.measurements.get("vision") for s in samples]
-    vision = np.array([v.tip_position for v in seen if v is not None])
-    wanted_seen = wanted[[v is not None for v in seen]]
-    angle_wanted = np.array([s.command.target.angles for s in samples])
+    seen_ok = [isinstance(v, VisionShape) for v in seen]
+    vision = np.array([v.tip_position for v in seen if isinstance(v, VisionShape)])
+    wanted_seen = wanted[seen_ok]
+    angle_wanted = np.array([t.angles for t in aims])
     angle_fused = np.array([tip_angles(s.estimate.tip_rotation, rotation) for s in samples])
     angle_truth = np.array([tip_angles(s.truth.tip_rotation, rotation) for s in samples])
     with_fbg = [s for s in samples if "fbg" in s.estimate.sources]
@@ -74,7 +79,7 @@ def closed_loop_metrics(samples: list[Sample], scenario: Scenario) -> dict[str, 
     }
 
 
-def errors(samples: list[Sample], scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+def errors(samples: Sequence[Sample], scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """Per sample: |plant - model| tip error per base-frame axis (m), and Δd (m)."""
     rng = np.random.default_rng(scenario.mismatch.seed)
     noise = scenario.mismatch.measurement_noise_mm / MM
@@ -88,7 +93,9 @@ def errors(samples: list[Sample], scenario: Scenario) -> tuple[np.ndarray, np.nd
     return np.abs(tip_error), np.linalg.norm(seg_plant - seg_model, axis=2).mean(1)
 
 
-def compute_metrics(samples: list[Sample], health: Health, scenario: Scenario) -> dict[str, Any]:
+def compute_metrics(
+    samples: Sequence[Sample], health: Health, scenario: Scenario
+) -> dict[str, Any]:
     kept = analysed(samples, scenario)
     if not kept:
         tip, shape = np.full((1, 3), np.nan), np.full(1, np.nan)

@@ -5,12 +5,14 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no global state, safe off the main thread
 
+from twin.design import load_design
 from twin.estimator.angles import tip_angles
 from twin.loop import Sample
 from twin.model.mjcf import mount_rotation
@@ -32,9 +34,9 @@ COLUMNS = [
 ]
 
 
-def write_timeseries(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+def write_timeseries(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
     """One row per control tick; tip angles are θ_y, θ_z in the base frame (paper IV-B-3)."""
-    _, shape = errors(samples, scenario) if samples else (None, [])
+    shape = errors(samples, scenario)[1] if samples else np.empty(0)
     rotation = mount_rotation(scenario.configuration)
     buffer = io.StringIO()
     writer = csv.writer(buffer)
@@ -58,7 +60,7 @@ def write_timeseries(path: Path, samples: list[Sample], scenario: Scenario) -> N
     path.write_text(buffer.getvalue())
 
 
-def plot_tip(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+def plot_tip(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
     """Tip x, y, z of plant and model over time, and Δd (the paper's Fig. 5)."""
     kept = analysed(samples, scenario)
     t = np.array([s.truth.time for s in kept])
@@ -80,7 +82,7 @@ def plot_tip(path: Path, samples: list[Sample], scenario: Scenario) -> None:
     fig.savefig(path, dpi=110)
 
 
-def plot_shape(path: Path, samples: list[Sample]) -> None:
+def plot_shape(path: Path, samples: Sequence[Sample]) -> None:
     """3D snapshots of plant and model shapes at a few instants."""
     fig = Figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")
@@ -96,6 +98,10 @@ def plot_shape(path: Path, samples: list[Sample]) -> None:
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
+    # Equal scales on all three axes, as the paper's shape figures: with each axis fitted to
+    # its own data a few millimetres of bending across 60 mm of tube look like a hook.
+    ax.set_box_aspect(None, zoom=0.9)  # room for the z label
+    ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=6, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -112,8 +118,9 @@ def write_report(
         scenario.description,
         "",
         f"{scenario.manipulator}, {scenario.fidelity}, {scenario.configuration}, "
-        f"{scenario.magnets} magnets, {scenario.duration_s:g} s, control at "
-        f"{scenario.rates.control_hz:g} Hz.",
+        f"{scenario.magnets} magnets, {scenario.duration_s:g} s; stages ran at "
+        + ", ".join(f"{name} {hz:.4g} Hz" for name, hz in health["rates_hz"].items())
+        + f" (control asked {scenario.rates.control_hz:g} Hz; rates are whole physics steps).",
         "",
         "| error, plant vs model (mm) | Δx | Δy | Δz | Δd |",
         "|---|---|---|---|---|",
@@ -177,20 +184,22 @@ def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
     path.write_text(json.dumps(metrics, indent=2) + "\n")
 
 
-def plot_closed_loop(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+def plot_closed_loop(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
     """The paper's Fig. 8: tip y, z and θ_y, θ_z of desired, model, FBG, fusion and truth,
     and the magnetic torque on the tip, in the base frame."""
     rotation = mount_rotation(scenario.configuration)
     base = samples[0].truth.link_positions[0]
     t = np.array([s.truth.time for s in samples])
+    aims = [s.command.target for s in samples if s.command.target is not None]
+    assert len(aims) == len(samples), "every closed-loop command carries its target"
 
     def lateral(points: np.ndarray) -> np.ndarray:
         return (points - base) @ rotation[:, 1:] * MM
 
     series = {
         "desired": (
-            [s.command.target.position for s in samples],
-            [s.command.target.angles for s in samples],
+            [a.position for a in aims],
+            [a.angles for a in aims],
         ),
         "truth": (
             [s.truth.tip_position for s in samples],
@@ -221,7 +230,11 @@ def plot_closed_loop(path: Path, samples: list[Sample], scenario: Scenario) -> N
         for k in range(2):
             axes[k].plot(tf, yz[:, k], ".", ms=1, label="FBG")
             axes[2 + k].plot(tf, th[:, k], ".", ms=1, label="FBG")
-    dipole = scenario.magnets * 0.012  # A·m², the paper's magnets, for the torque trace
+    # The true torque on the tip, so the plant's true moment: the design's dipole per magnet
+    # times the magnets, times the mismatch's moment_scale (the controller believes the
+    # nominal moment; the plant, and so this trace, carries the scaled one).
+    magnets = load_design(scenario.manipulator).magnets
+    dipole = scenario.magnets * magnets.dipole_moment * scenario.mismatch.moment_scale  # A·m²
     torque = (
         np.array(
             [np.cross(dipole * s.truth.tip_rotation[:, 0], s.truth.field_at_tip) for s in samples]
@@ -239,7 +252,7 @@ def plot_closed_loop(path: Path, samples: list[Sample], scenario: Scenario) -> N
     fig.savefig(path, dpi=110)
 
 
-def plot_tip_paths(path: Path, samples: list[Sample], scenario: Scenario) -> None:
+def plot_tip_paths(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
     """The paper's Fig. 7(b): tip paths across the base axis seen by the calibrated FBG, the
     model, the fusion and the truth, with the desired path."""
     rotation = mount_rotation(scenario.configuration)
@@ -248,9 +261,11 @@ def plot_tip_paths(path: Path, samples: list[Sample], scenario: Scenario) -> Non
     def lateral(points: list[np.ndarray]) -> np.ndarray:
         return (np.array(points) - base) @ rotation[:, 1:] * MM
 
+    aims = [s.command.target for s in samples if s.command.target is not None]
+    assert len(aims) == len(samples), "every closed-loop command carries its target"
     fbg = [s.estimate.sources["fbg"].tip_position for s in samples if "fbg" in s.estimate.sources]
     traces = [
-        ("desired", [s.command.target.position for s in samples], "k--"),
+        ("desired", [a.position for a in aims], "k--"),
         ("truth", [s.truth.tip_position for s in samples], "-"),
         ("model", [model_of(s).tip_position for s in samples], "-"),
         ("fusion", [s.estimate.tip_position for s in samples], "-"),

@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from twin.design import Design, load_design
-from twin.field import BiotSavartField, FieldSource, load_calibration, load_coils
+from twin.field import BiotSavartField, CoilSystem, FieldSource, load_calibration, load_coils
 from twin.model.chain import Chain, build_chain
 from twin.model.mjcf import ModelOptions
 from twin.plant import Plant
@@ -25,7 +25,12 @@ class Parts:
     nominal: Chain  # what the model and controller believe
     plant: Plant  # the truth, with the scenario's mismatch
     field_map: FieldSource  # the fitted map the controller and model use
-    limits: np.ndarray  # A per channel
+    coils: CoilSystem
+
+    @property
+    def limits(self) -> np.ndarray:
+        """A per channel."""
+        return self.coils.current_limits
 
 
 def build_parts(scenario: Scenario) -> Parts:
@@ -48,7 +53,7 @@ def build_parts(scenario: Scenario) -> Parts:
         initial_qpos=rest.q,
     )
     nominal = build_chain(design, magnet_count=scenario.magnets)
-    return Parts(design, nominal, plant, field_map, coils.current_limits)
+    return Parts(design, nominal, plant, field_map, coils)
 
 
 def mismatched(design: Design, m: Mismatch) -> Design:

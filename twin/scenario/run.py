@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -9,6 +10,7 @@ from typing import Any
 import typer
 
 from twin import atomic
+from twin.errors import TwinError
 from twin.loop import SimLoop
 from twin.scenario.build import build_loop
 from twin.scenario.metrics import compute_metrics, tolerance_failures
@@ -42,14 +44,17 @@ class Result:
 def prepare(path: Path) -> Prepared:
     """Load, validate and build: every error a scenario can have is raised here, before any run."""
     scenario = load_scenario(path)
-    return Prepared(path, scenario, build_loop(scenario))
+    try:
+        return Prepared(path, scenario, build_loop(scenario))
+    except TwinError as error:  # what only the built parts can check: name the file too
+        raise TwinError(f"{path}: {error}") from None
 
 
 def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
     s = p.scenario
     with atomic.directory(out / s.name) as folder:
         if progress:
-            ticks = round(s.duration_s * s.rates.control_hz)
+            ticks = math.ceil(s.duration_s / p.loop.control_period)
             with typer.progressbar(length=ticks, label=s.name, file=None) as bar:
                 p.loop.run(s.duration_s, on_sample=lambda _: bar.update(1))
         else:

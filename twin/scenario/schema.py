@@ -1,7 +1,11 @@
-"""The scenario file format (TOML). Unknown keys and wrong types are rejected on load.
+"""The scenario file format (TOML), validated strictly on load.
 
-Units are in the key names (mm, mT, deg, s, Hz, A) because people write these files; the
-builder converts them to SI.
+Units are in the key names (mm, mT, deg, s, Hz, A) because people write these files; each
+section converts its own values to SI beside the keys. Strict means: unknown keys, strings or
+booleans where numbers belong, NaN or infinity anywhere, values outside physical bounds and
+sections the scenario's kind does not use are all refused with the key's name. What can only
+be checked against the coils and the tube (fields the coils can make, paths inside the
+workspace) is checked when the scenario is built, before anything runs.
 """
 
 from __future__ import annotations
@@ -10,29 +14,63 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from twin.controller.programme import Path as TipPath
+from twin.controller.programme import line_path, square_path
 from twin.datafile import load_data
 
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-Scale = Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)]
+MAX_DURATION_S = 24 * 3600.0
+Positive = Annotated[float, Field(gt=0)]
+Scale = Annotated[float, Field(gt=0, le=10)]
+Rate = Annotated[float, Field(gt=0, le=10_000)]  # the physics rate bounds it on build
+Gain = Annotated[float, Field(ge=0, le=1)]  # N·m/(rad·s) or N·m/(rad·s²): 1 is absurd already
+Field_mT = Annotated[float, Field(gt=0, le=1000)]  # the coils bound it on build
+Length_mm = Annotated[float, Field(ge=-1000, le=1000)]
+Seconds = Annotated[float, Field(ge=0, le=MAX_DURATION_S)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
-class Trajectory(_Strict):
-    """Open loop: a tip trajectory in the plane across the tube's base axis, traced by
-    pointing a field of constant magnitude B_max along the wanted tip direction."""
+class _TipPath(_Strict):
+    """A path of lateral tip offsets in the plane across the tube's base axis (y, z)."""
+
+    shape: Literal["square", "line"]
+    # lines only: the line's direction in the base frame's (y, z), from y towards z
+    line_angle_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+    amplitude_mm: Annotated[float, Field(gt=0, le=100)]
+    period_s: Annotated[float, Field(gt=0, le=MAX_DURATION_S)]
+    settle_s: Seconds = 3.0  # hold the first point before tracing
+
+    def path(self) -> TipPath:
+        amplitude = self.amplitude_mm * 1e-3
+        if self.shape == "square":
+            return square_path(amplitude, self.period_s)
+        return line_path(amplitude, self.period_s, math.radians(self.line_angle_deg))
+
+    def centre(self) -> np.ndarray:
+        return np.zeros(2)
+
+    def extremes(self) -> np.ndarray:
+        """(k, 2) m: the points of the path farthest out (its corners or ends), with its centre."""
+        d = self.amplitude_mm * 1e-3
+        if self.shape == "square":
+            corners = d * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)
+        else:
+            angle = math.radians(self.line_angle_deg)
+            corners = d * np.array([[math.cos(angle), math.sin(angle)]]) * [[1], [-1]]
+        return corners + self.centre()
+
+
+class Trajectory(_TipPath):
+    """Open loop: a tip trajectory traced by pointing a field of constant magnitude B_max
+    along the wanted tip direction."""
 
     kind: Literal["trajectory"]
-    shape: Literal["square", "line"]
-    slope: float = 0.0  # lines only: z = slope·y in the base frame's (y, z); inf is vertical
-    B_max_mT: Positive
-    amplitude_mm: Positive
-    period_s: Positive
-    settle_s: Annotated[float, Field(ge=0)] = 3.0  # hold the first point before tracing
+    B_max_mT: Field_mT
 
 
 class Schedule(_Strict):
@@ -40,70 +78,94 @@ class Schedule(_Strict):
 
     kind: Literal["field", "currents"]  # field rows in mT at the tip, current rows in A
     points: Annotated[
-        list[Annotated[list[float], Field(min_length=4, max_length=4)]], Field(min_length=1)
+        list[
+            Annotated[
+                list[Annotated[float, Field(ge=-1000, le=1000)]],
+                Field(min_length=4, max_length=4),
+            ]
+        ],
+        Field(min_length=1, max_length=100_000),
     ]
 
     @model_validator(mode="after")
     def _times_increase(self) -> Schedule:
         times = [row[0] for row in self.points]
-        if any(not math.isfinite(v) for row in self.points for v in row):
-            raise ValueError("schedule points must be finite numbers")
         if times != sorted(times) or times[0] < 0:
             raise ValueError("schedule times must start at ≥ 0 and increase")
         return self
 
+    def rows(self) -> np.ndarray:
+        """(n, 4) in SI: seconds, then T or A."""
+        rows = np.array(self.points, dtype=float)
+        if self.kind == "field":
+            rows[:, 1:] *= 1e-3
+        return rows
 
-class ClosedLoop(_Strict):
+
+class ClosedLoop(_TipPath):
     """Closed loop (paper IV-B): PI on the tip orientation with fused model + FBG feedback,
     tracing a path of tip positions (mapped to orientations through the model)."""
 
     kind: Literal["closed_loop"]
-    shape: Literal["square", "line"]
-    slope: float = 0.0
-    amplitude_mm: Positive
-    centre_mm: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.0, 0.0]
-    period_s: Positive
-    settle_s: Annotated[float, Field(ge=0)] = 5.0
-    plan_field_mT: Positive = 30.0  # uniform field used to map positions to orientations
-    kp_Nm_per_rad_s: Positive
-    ki_Nm_per_rad_s2: Annotated[float, Field(ge=0)]
-    hold_field_mT: Annotated[float, Field(ge=0)] = 10.0
-    max_field_mT: Positive = 50.0
+    centre_mm: Annotated[list[Length_mm], Field(min_length=2, max_length=2)] = [0.0, 0.0]
+    settle_s: Seconds = 5.0
+    plan_field_mT: Field_mT = 30.0  # uniform field used to map positions to orientations
+    kp_Nm_per_rad_s: Annotated[float, Field(gt=0, le=1)]
+    ki_Nm_per_rad_s2: Gain
+    hold_field_mT: Annotated[float, Field(ge=0, le=1000)] = 10.0
+    max_field_mT: Field_mT = 50.0
+
+    @model_validator(mode="after")
+    def _hold_within_max(self) -> ClosedLoop:
+        if self.hold_field_mT > self.max_field_mT:
+            raise ValueError("hold_field_mT must not exceed max_field_mT")
+        return self
+
+    def centre(self) -> np.ndarray:
+        return np.array(self.centre_mm) * 1e-3
 
 
 class Sensors(_Strict):
     """The FBG fibre and the stereo-vision ground truth (defaults are the twin's assumptions:
     the paper gives no interrogator noise, rates or camera noise)."""
 
-    fbg_rate_hz: Positive = 100.0
+    fbg_rate_hz: Rate = 100.0
     fbg_noise_pm: Annotated[float, Field(ge=0, le=1000)] = 1.0
-    fbg_twist_deg: float = 0.0  # roll of the fibre in the channel at the base
-    fbg_twist_rate_deg_per_mm: float = 0.0
+    fbg_twist_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0  # roll in the channel at the base
+    fbg_twist_rate_deg_per_mm: Annotated[float, Field(ge=-10, le=10)] = 0.0
     fbg_curvature_transfer: Annotated[float, Field(gt=0, le=2)] = 1.0
-    temperature_drift_K_per_s: float = 0.0
-    fbg_dropouts_s: list[Annotated[list[float], Field(min_length=2, max_length=2)]] = []
+    temperature_drift_K_per_s: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    fbg_dropouts_s: Annotated[
+        list[Annotated[list[Seconds], Field(min_length=2, max_length=2)]], Field(max_length=1000)
+    ] = []
     calibrate_fbg: bool = True  # register the fibre to vision on open-loop shapes first
-    vision_rate_hz: Positive = 30.0
+    vision_rate_hz: Rate = 30.0
     vision_noise_mm: Annotated[float, Field(ge=0, le=10)] = 0.5
+
+    @model_validator(mode="after")
+    def _windows_open_then_close(self) -> Sensors:
+        if any(start >= end for start, end in self.fbg_dropouts_s):
+            raise ValueError("each dropout window [start, end] needs start < end")
+        return self
 
 
 class Fusion(_Strict):
     """Standard deviations of the Kalman estimators (see twin/estimator/fusion.py); the
     process terms are per √s, so they hold at any control rate."""
 
-    position_model_increment_mm: Positive = 0.5
-    position_model_disturbance_mm: Positive = 0.2
-    position_model_mm: Positive = 0.1
-    position_fbg_mm: Positive = 2.0
-    angle_model_increment_deg: Positive = 0.5
-    angle_model_disturbance_deg: Positive = 0.2
-    angle_model_deg: Positive = 0.1
-    angle_fbg_deg: Positive = 3.0
+    position_model_increment_mm: Annotated[float, Field(gt=0, le=100)] = 0.5
+    position_model_disturbance_mm: Annotated[float, Field(gt=0, le=100)] = 0.2
+    position_model_mm: Annotated[float, Field(gt=0, le=100)] = 0.1
+    position_fbg_mm: Annotated[float, Field(gt=0, le=100)] = 2.0
+    angle_model_increment_deg: Annotated[float, Field(gt=0, le=90)] = 0.5
+    angle_model_disturbance_deg: Annotated[float, Field(gt=0, le=90)] = 0.2
+    angle_model_deg: Annotated[float, Field(gt=0, le=90)] = 0.1
+    angle_fbg_deg: Annotated[float, Field(gt=0, le=90)] = 3.0
     on_divergence: Literal["stop", "continue"] = "stop"
 
 
 class Rates(_Strict):
-    control_hz: Positive = 20.0
+    control_hz: Rate = 20.0
 
 
 class Mismatch(_Strict):
@@ -116,7 +178,7 @@ class Mismatch(_Strict):
     base_tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
     plant_field: Literal["fitted", "truth"] = "fitted"  # truth: Biot–Savart in the plant
     measurement_noise_mm: Annotated[float, Field(ge=0, le=10)] = 0.0
-    seed: int = 0
+    seed: Annotated[int, Field(ge=0, lt=2**32)] = 0
 
 
 class Tolerances(_Strict):
@@ -134,14 +196,19 @@ class Outputs(_Strict):
     plots: bool = True
 
 
+CLOSED_LOOP_ONLY = {"sensors", "fusion"}
+CLOSED_LOOP_TOLERANCES = {"tracking_error_mm", "tracking_error_deg"}
+
+
 class Scenario(_Strict):
-    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
-    description: str = ""
-    manipulator: str = "long"  # a shipped design name or a design file
+    # one plain path component: it names the scenario's output folder
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=100)]
+    description: Annotated[str, Field(max_length=2000)] = ""
+    manipulator: Annotated[str, Field(min_length=1, max_length=4096)] = "long"
     fidelity: Literal["spherical", "planar"] = "spherical"
     configuration: Literal["vertical", "horizontal", "horizontal45"]
     magnets: Annotated[int, Field(ge=1, le=10)]
-    duration_s: Positive
+    duration_s: Annotated[float, Field(gt=0, le=MAX_DURATION_S)]
     control: Trajectory | Schedule | ClosedLoop = Field(discriminator="kind")
     rates: Rates = Rates()
     mismatch: Mismatch = Mismatch()
@@ -149,7 +216,37 @@ class Scenario(_Strict):
     fusion: Fusion = Fusion()
     tolerances: Tolerances = Tolerances()
     outputs: Outputs = Outputs()
-    paper: dict[str, float] = Field(default_factory=dict)  # the paper's figures, for reports
+    # the paper's figures, for reports
+    paper: Annotated[dict[str, Annotated[float, Field(ge=-1e6, le=1e6)]], Field(max_length=100)] = (
+        Field(default_factory=dict)
+    )
+
+    @model_validator(mode="after")
+    def _sections_fit_the_kind(self) -> Scenario:
+        closed = isinstance(self.control, ClosedLoop)
+        if not closed:
+            for section in sorted(CLOSED_LOOP_ONLY & self.model_fields_set):
+                raise ValueError(f"[{section}] is only used by closed-loop scenarios — remove it")
+            for key in sorted(CLOSED_LOOP_TOLERANCES & self.tolerances.model_fields_set):
+                raise ValueError(f"tolerances.{key} is only used in closed loop — remove it")
+        if self.duration_s * self.rates.control_hz < 1:
+            raise ValueError(
+                f"duration_s ({self.duration_s:g}) is shorter than one control period "
+                f"(1 / rates.control_hz = {1 / self.rates.control_hz:g} s)"
+            )
+        settle = getattr(self.control, "settle_s", 0.0)
+        if self.duration_s <= settle:
+            raise ValueError(
+                f"duration_s ({self.duration_s:g}) must be longer than control.settle_s "
+                f"({settle:g}): nothing after the settling hold would be measured"
+            )
+        for start, end in self.sensors.fbg_dropouts_s:
+            if end > self.duration_s:
+                raise ValueError(
+                    f"sensors.fbg_dropouts_s window [{start:g}, {end:g}] ends after the run "
+                    f"({self.duration_s:g} s)"
+                )
+        return self
 
 
 def load_scenario(path: str | Path) -> Scenario:

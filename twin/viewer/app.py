@@ -20,14 +20,16 @@ and the GIL is not handed to and fro with a thread of its own.
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import math
 import queue
 import socket
+import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -73,7 +75,11 @@ class Snapshot:
     truth: PlantState
     estimate: Estimate | None  # the loop's at the last control tick (closed loop: fused)
     command: Command | None
-    samples: list[Sample]  # the run's record; this view covers samples[:count]
+    # The run's record; this view covers samples[:count]. A scenario's is the loop's own
+    # list, which only grows until a reset replaces it; free steering keeps a bounded window
+    # (a deque that drops its oldest sample as it takes one), so its snapshot holds a copy of
+    # the window, made on the sim thread, which other threads read safely.
+    samples: Sequence[Sample]
     count: int
     scrubbed: bool  # showing a recorded sample instead of the live plant
     running: bool
@@ -120,12 +126,17 @@ class Viewer:
         # The overlays drawn, and the estimate and (record, count) they were made from.
         self._overlays = overlays(None, np.zeros((1, 3)))  # replaced by the first drawing
         self._overlaid: Estimate | None = None
-        self._traced: tuple[list[Sample], int] = ([], -1)
+        self._traced: tuple[Sequence[Sample], int] = ([], -1)
+        # The last window copied for a snapshot: (the deque, its newest sample, the copy).
+        self._window: tuple[object, Sample | None, tuple[Sample, ...]] | None = None
         self._slow_at = -math.inf
         self._frame_due = 0.0  # perf_counter time the next frame is due while running
         self._anchor()
         with threads_on_one_cpu():  # viser's event loop thread, the sim's and the GUI's
-            self.server = viser.ViserServer(host=host, port=port, verbose=False)
+            # viser prints a banner whatever `verbose` says: to stderr, so that stdout holds
+            # only the one line `serve` prints (its address says "localhost" for 0.0.0.0).
+            with contextlib.redirect_stdout(sys.stderr):
+                self.server = viser.ViserServer(host=host, port=port, verbose=False)
             self.scene = Scene(self.server, load_coils())
             self._publish()
             self.controls = Controls(self, scenarios or {})
@@ -140,8 +151,7 @@ class Viewer:
     def url(self) -> str:
         """The address to open: with the port viser actually bound (it moves on from a
         taken one)."""
-        host = self.server.get_host()
-        return f"http://{'127.0.0.1' if host == '0.0.0.0' else host}:{self.server.get_port()}"
+        return url_for(self.server.get_host(), self.server.get_port())
 
     @property
     def snapshot(self) -> Snapshot:
@@ -159,7 +169,8 @@ class Viewer:
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=5.0)
-        self.server.stop()
+        with contextlib.redirect_stdout(sys.stderr):  # viser says it stopped, on stdout
+            self.server.stop()
 
     # Commands: run on the sim thread between chunks; each returns once it is done.
 
@@ -313,6 +324,8 @@ class Viewer:
         self._publish()
 
     def _scrub(self, index: int) -> None:
+        """Index `index` of the record as it is now: in free steering, of the window, which
+        stands still from here (paused), so the slider covers it."""
         self._running = False
         samples = self._session.loop.samples
         if not samples:
@@ -345,7 +358,7 @@ class Viewer:
 
     def _snapshot_now(self) -> Snapshot:
         loop = self._session.loop
-        samples = loop.samples
+        samples = self._record(loop.samples)
         last = samples[-1] if samples else None
         wall = time.perf_counter()
         self._rtf.append((wall, loop.time))
@@ -367,6 +380,19 @@ class Viewer:
             metrics=self._metrics,
             stopped=loop.health.stopped,
         )
+
+    def _record(self, samples: Sequence[Sample]) -> Sequence[Sample]:
+        """What a snapshot may hold of the loop's samples: an append-only list as it is, a
+        bounded deque as a copy (a deque changes under its readers). A copy is made once per
+        new sample, ~10 µs for the 2400 of free steering, not once per frame."""
+        if isinstance(samples, list):
+            return samples
+        newest = samples[-1] if samples else None
+        if self._window is not None and self._window[0] is samples and self._window[1] is newest:
+            return self._window[2]
+        window = tuple(samples)
+        self._window = (samples, newest, window)
+        return window
 
     # The GUI thread.
 
@@ -418,6 +444,20 @@ def overlays(estimate: Estimate | None, trace: np.ndarray) -> Overlays:
     )
 
 
+def url_for(host: str, port: int) -> str:
+    """The URL a browser on this machine opens for a server bound to `host`: a wildcard
+    address by its loopback, an IPv6 address in brackets (RFC 3986)."""
+    try:
+        address = ipaddress.ip_address(host.split("%")[0])
+    except ValueError:  # a name, such as localhost
+        return f"http://{host}:{port}"
+    if address.is_unspecified:
+        host = "::1" if address.version == 6 else "127.0.0.1"
+    if address.version == 6:
+        return f"http://[{host.replace('%', '%25')}]:{port}"  # a zone id's % escaped
+    return f"http://{host}:{port}"
+
+
 def is_loopback(host: str) -> bool:
     """Whether every address `host` names is this machine's loopback (checked resolvable)."""
     infos = socket.getaddrinfo(host, None)
@@ -451,7 +491,11 @@ def serve(scenario_file: Path | None, host: str, port: int) -> None:
     viewer = Viewer(session, scenarios, host=host, port=port)
     typer.echo(f"twin view: open {viewer.url}")
     if not is_loopback(host):
-        typer.echo(f"notice: bound to {host}: the viewer is reachable from the network")
+        typer.echo(
+            f"warning: bound to {host}: anyone who can reach port {viewer.server.get_port()} "
+            "can steer the simulation",
+            err=True,
+        )
     try:
         while True:
             time.sleep(3600)

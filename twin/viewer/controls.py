@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import viser
 import viser.transforms as vtf
+from viser import uplot
 
 from twin.model.assets import SHIPPED_DESIGNS
 from twin.model.mjcf import Configuration, mount_rotation
@@ -36,6 +37,7 @@ CONFIGURATION_LABELS: dict[str, Configuration] = {
     "horizontal": "horizontal",
     "horizontal 45°": "horizontal45",
 }
+T = TypeVar("T")
 MAX_FIELD_MT = 55.0  # one pair's most at the centre (paper III-B)
 PLOT_SAMPLES = 300
 HANDLE_POSITION = (0.05, 0.035, -0.03)  # low and right in the first view, clear of the tube
@@ -202,8 +204,8 @@ class Controls:
             tilt, azimuth = field_angles(self._configuration(), direction)
             self._in_handle_callback.active = True
             try:
-                self.tilt.value = round(math.degrees(tilt) * 2) / 2
-                self.azimuth.value = round(math.degrees(azimuth) * 2) / 2
+                set_value(self.tilt, round(math.degrees(tilt) * 2) / 2)
+                set_value(self.azimuth, round(math.degrees(azimuth) * 2) / 2)
             finally:
                 self._in_handle_callback.active = False
 
@@ -211,7 +213,7 @@ class Controls:
         """What the scenario list (or the tube's dropdowns, for free steering) asks for: a
         scenario, loaded paused for play; free steering, rebuilt with the chosen manipulator
         and configuration and the sliders' field, and running."""
-        self.scenario.value = name
+        set_value(self.scenario, name)
         if name != FREE_STEERING:
             scenario = self.scenarios[name]
             self.scenario.disabled = True  # building takes seconds (closed loop: calibration)
@@ -219,8 +221,8 @@ class Controls:
                 session = from_scenario(scenario)
             finally:
                 self.scenario.disabled = False
-            self.manipulator.value = scenario.manipulator
-            self.configuration.value = _label(scenario.configuration)
+            set_value(self.manipulator, scenario.manipulator)
+            set_value(self.configuration, _label(scenario.configuration))
             self.viewer.load(session, running=False)
             return
         configuration = self._configuration()
@@ -240,8 +242,9 @@ class Controls:
         self.metrics.content = metrics_text(snap.metrics) if snap.metrics else NO_METRICS
         self.sample.max = max(snap.count - 1, 1)
         if not snap.scrubbed:
-            self.sample.value = max(snap.count - 1, 0)
-        recorded = snap.samples[max(snap.count - PLOT_SAMPLES, 0) : snap.count]
+            set_value(self.sample, max(snap.count - 1, 0))
+        # The latest PLOT_SAMPLES of the view (free steering: of its window of the record).
+        recorded = list(snap.samples[max(snap.count - PLOT_SAMPLES, 0) : snap.count])
         if len(recorded) < 2:
             return
         t = np.array([s.truth.time for s in recorded])
@@ -297,6 +300,12 @@ def metrics_text(metrics: dict[str, Any]) -> str:
     return "\n\n".join(lines)
 
 
+def set_value(handle: viser.GuiInputHandle[T], value: T) -> None:
+    """`handle.value = value`. viser's setter works, but mypy cannot see it: viser defines a
+    method between the property's getter and its `@value.setter`, so the setter is lost."""
+    handle.value = value  # type: ignore[misc]
+
+
 def _speed_label(speed: float | None) -> str:
     return next(k for k, v in SPEEDS.items() if v == speed)
 
@@ -310,13 +319,13 @@ def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUpl
     return gui.add_uplot(
         data=tuple(np.zeros(2) for _ in range(len(names) + 1)),
         series=(
-            {"label": "t (s)"},
+            uplot.Series(label="t (s)"),
             *(
-                {"label": n, "stroke": c, "width": 1.5}
+                uplot.Series(label=n, stroke=c, width=1.5)
                 for n, c in zip(names, colours, strict=False)
             ),
         ),
         title=title,
-        scales={"x": {"time": False}},
+        scales={"x": uplot.Scale(time=False)},
         aspect=1.6,
     )

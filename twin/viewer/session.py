@@ -12,11 +12,12 @@ from twin.controller.manual import ManualController
 from twin.controller.pi import OrientationPI
 from twin.controller.programme import TrajectoryProgramme, arc_angle
 from twin.design import Design, load_design
+from twin.field import load_calibration, load_coils
 from twin.loop import SimLoop
 from twin.model.mjcf import Configuration, mount_rotation
 from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
-from twin.scenario.schema import Scenario, Schedule, load_scenario
+from twin.scenario.schema import MAX_DURATION_S, Scenario, Schedule, Trajectory, load_scenario
 
 FREE_STEERING = "free steering"
 FREE_MANIPULATOR = "long"
@@ -24,7 +25,12 @@ FREE_CONFIGURATION: Configuration = "vertical"
 FREE_FIELD_MT = 20.0  # along the tube's base axis: the straight tube, held by the field
 # The paper's magnet stacks: 2 for the vertical experiments, 3 to lift the horizontal tube.
 FREE_MAGNETS = {"vertical": 2, "horizontal": 3, "horizontal45": 3}
-FREE_DURATION_S = 1e9  # free steering runs until it is stopped; build_loop needs a duration
+# Free steering runs until it is stopped, and the viewer never ends it (only a scenario stops
+# at its end); build_loop needs a duration all the same: the schema's longest.
+FREE_DURATION_S = MAX_DURATION_S
+# Free steering records only its latest samples, for the plots, the trace and scrubbing: all of
+# them grew the process by ~1 GB an hour. Two minutes at the control rate (2400 samples).
+FREE_WINDOW_S = 120.0
 DESIRED_POINTS = 200
 
 
@@ -38,7 +44,7 @@ class Session:
 
     @property
     def control_period(self) -> float:
-        return 1.0 / self.scenario.rates.control_hz
+        return self.loop.control_period
 
 
 def free_steering(manipulator: str, configuration: Configuration) -> Session:
@@ -54,10 +60,17 @@ def free_steering(manipulator: str, configuration: Configuration) -> Session:
         control=Schedule(kind="field", points=[[0.0, *field_mT.tolist()]]),
     )
     loop = build_loop(scenario)
-    programme = loop.controller  # the FieldSchedule build_loop made: its map and limits
-    manual = ManualController(programme.field_model, programme.limits, field_mT * 1e-3)
+    # The field map and current limits every scenario's controller gets (see build_parts).
+    manual = ManualController(load_calibration(), load_coils().current_limits, field_mT * 1e-3)
     loop.controller = manual
+    loop.keep_samples = free_window(scenario)
+    loop.reset()  # the record is made anew, bounded
     return Session(scenario, loop, load_design(manipulator), manual, None)
+
+
+def free_window(scenario: Scenario) -> int:
+    """How many samples free steering keeps: FREE_WINDOW_S at the control rate."""
+    return max(round(FREE_WINDOW_S * scenario.rates.control_hz), 2)
 
 
 def from_scenario(scenario: Scenario) -> Session:
@@ -65,6 +78,7 @@ def from_scenario(scenario: Scenario) -> Session:
     programme = loop.controller
     desired = None
     if isinstance(programme, TrajectoryProgramme):
+        assert isinstance(scenario.control, Trajectory)  # the only control it is built for
         period = scenario.control.period_s
         times = programme.settle + np.linspace(0, period, DESIRED_POINTS)
         desired = np.array([desired_tip(programme, t) for t in times])

@@ -1,0 +1,208 @@
+"""Bad input never costs data, never prints a traceback and never passes for good input.
+
+Every case runs the real command line in-process through its one error boundary
+(`twin.cli.run_cli`): an exception that escapes it fails the test with its traceback. Each
+case must exit 2 with exactly one line on stderr, and leave the files around it byte for
+byte as they were."""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from twin.cli import run_cli
+from twin.paths import CALIBRATION, SCENARIOS
+
+OPEN = (SCENARIOS / "vertical_square_15mT.toml").read_text()
+CLOSED = (SCENARIOS / "closed_line_rig_100Hz.toml").read_text()
+
+
+def snapshot(folder: Path) -> dict[str, bytes | str]:
+    """Every entry under `folder`: file contents, or the kind of a non-file."""
+    tree: dict[str, bytes | str] = {}
+    for path in sorted(folder.rglob("*")):
+        key = str(path.relative_to(folder))
+        if path.is_symlink():
+            tree[key] = f"link to {os.readlink(path)}"
+        elif path.is_file():
+            tree[key] = path.read_bytes()
+        else:
+            tree[key] = "folder" if path.is_dir() else "other"
+    return tree
+
+
+def refused(capsys: pytest.CaptureFixture[str], args: list[str], pattern: str) -> str:
+    """Run the CLI; it must refuse with one line matching `pattern` on stderr, exit 2."""
+    capsys.readouterr()
+    status = run_cli(args)
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert status == 2, err
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert re.search(pattern, lines[0]), lines[0]
+    return lines[0]
+
+
+def edit(text: str, old: str, new: str) -> str:
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+# (name, scenario text, what the one line must name)
+SCENARIO_CASES = [
+    ("dotdot name", edit(OPEN, 'name = "vertical_square_15mT"', 'name = ".."'), "'name'"),
+    ("dot name", edit(OPEN, 'name = "vertical_square_15mT"', 'name = "."'), "'name'"),
+    ("path name", edit(OPEN, 'name = "vertical_square_15mT"', 'name = "a/b"'), "'name'"),
+    ("long name", edit(OPEN, 'name = "vertical_square_15mT"', f'name = "{"a" * 300}"'), "'name'"),
+    ("string int", edit(OPEN, "magnets = 2", 'magnets = "2"'), "'magnets'"),
+    ("bool int", edit(OPEN, "magnets = 2", "magnets = true"), "'magnets'"),
+    ("float int", edit(OPEN, "magnets = 2", "magnets = 2.0"), "'magnets'"),
+    ("string float", edit(OPEN, "duration_s = 43", 'duration_s = "1.5"'), "'duration_s'"),
+    ("bool seed", OPEN + "[mismatch]\nseed = true\n", "'mismatch.seed'"),
+    ("negative seed", OPEN + "[mismatch]\nseed = -1\n", "'mismatch.seed'"),
+    ("nan angle", edit(OPEN, 'shape = "square"', 'shape = "line"\nline_angle_deg = nan'), "angle"),
+    ("inf field", edit(OPEN, "B_max_mT = 15", "B_max_mT = inf"), "B_max_mT"),
+    ("nan settle", edit(OPEN, "settle_s = 3", "settle_s = nan"), "settle_s"),
+    ("nan paper", edit(OPEN, "dx = 0.8", "dx = nan"), "paper.dx"),
+    ("short run", edit(OPEN, "duration_s = 43", "duration_s = 2"), "duration_s"),
+    ("tick-less run", edit(OPEN, "duration_s = 43", "duration_s = 0.01"), "control period"),
+    ("sensors open", OPEN + "[sensors]\nfbg_noise_pm = 5\n", r"\[sensors\]"),
+    ("fusion open", OPEN + "[fusion]\nposition_fbg_mm = 5\n", r"\[fusion\]"),
+    ("closed tol open", edit(OPEN, "[tolerances]", "[tolerances]\ntracking_error_mm = 1"), "track"),
+    ("field too big", edit(OPEN, "B_max_mT = 15", "B_max_mT = 900"), "B_max_mT"),
+    ("outside workspace", edit(OPEN, "amplitude_mm = 10", "amplitude_mm = 60"), "amplitude_mm"),
+    ("fast control", edit(OPEN, "control_hz = 10", "control_hz = 1000"), "control_hz"),
+    ("unknown key", edit(OPEN, "magnets = 2", "magnets = 2\nmagnetz = 3"), "'magnetz'"),
+    ("bool calibrate", edit(CLOSED, "[sensors]", '[sensors]\ncalibrate_fbg = "no"'), "calibr"),
+    ("nan twist", edit(CLOSED, "fbg_twist_deg = 15", "fbg_twist_deg = nan"), "fbg_twist_deg"),
+    ("inf twist rate", edit(CLOSED, "= 0.3", "= inf"), "fbg_twist_rate"),
+    ("nan drift", edit(CLOSED, "= 0.02", "= nan"), "temperature_drift"),
+    ("bad window", edit(CLOSED, "[sensors]", "[sensors]\nfbg_dropouts_s = [[3, 2]]"), "start"),
+    ("late window", edit(CLOSED, "[sensors]", "[sensors]\nfbg_dropouts_s = [[3, 99]]"), "after"),
+    ("nan window", edit(CLOSED, "[sensors]", "[sensors]\nfbg_dropouts_s = [[nan, 2]]"), "dropout"),
+    ("huge max field", edit(CLOSED, "settle_s = 5", "settle_s = 5\nmax_field_mT = 1000"), "max_f"),
+    ("far centre", edit(CLOSED, "centre_mm = [-10, -10]", "centre_mm = [-70, 0]"), "centre_mm"),
+    ("huge gain", edit(CLOSED, "kp_Nm_per_rad_s = 2.5e-3", "kp_Nm_per_rad_s = 10"), "kp_Nm"),
+    ("fast vision", edit(CLOSED, "[sensors]", "[sensors]\nvision_rate_hz = 5000"), "vision_rate"),
+    ("deep nesting", OPEN + "deep = " + "[" * 5000 + "]" * 5000 + "\n", "parsed|nested"),
+    ("huge integer", edit(OPEN, "magnets = 2", f"magnets = {'9' * 5000}"), "magnets|digits"),
+    ("not toml", OPEN + "[[[", "not valid TOML"),
+    ("not utf-8", "name = \udcff", "UTF-8"),
+    ("empty", "", "missing key"),
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "pattern"), [c[1:] for c in SCENARIO_CASES], ids=[c[0] for c in SCENARIO_CASES]
+)
+def test_a_bad_scenario_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, pattern: str
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_bytes(text.encode("utf-8", "surrogateescape"))
+    (tmp_path / "out" / "earlier").mkdir(parents=True)
+    (tmp_path / "out" / "earlier" / "result.txt").write_text("a user's earlier result")
+    before = snapshot(tmp_path)
+    refused(capsys, ["run", str(path), "--out", str(tmp_path / "out")], pattern)
+    assert snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize(
+    ("args", "pattern"),
+    [
+        (["frobnicate"], "valid commands: design, run"),
+        (["run", "--bogus"], "--bogus — valid options: --all, --out"),
+        (["view", "--port", "abc"], "--port"),
+        (["field", "fit", "--out"], "--out"),
+        (["field", "fit", "--probe-noise-mT", "nan", "--out", "x.json"], "--probe-noise-mT"),
+        (["field", "fit", "--position-error-mm", "inf", "--out", "x.json"], "--position-error"),
+        (["field", "fit"], "--replace-shipped"),
+        (["field", "validate", "--points", "100000000000"], "--points"),
+        (["run"], "no scenario"),
+        (["run", "missing.toml"], "does not exist"),
+        (["run", "."], "not a regular file"),
+        (["design", "nosuch"], "unknown design"),
+    ],
+)
+def test_usage_errors_are_one_line_naming_the_argument(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], pattern: str
+) -> None:
+    os.chdir(tmp_path)
+    shipped = snapshot(CALIBRATION)
+    refused(capsys, args, pattern)
+    assert snapshot(tmp_path) == {}
+    assert snapshot(CALIBRATION) == shipped
+
+
+def test_a_scenario_name_never_replaces_what_twin_did_not_write(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A folder of the user's where the scenario's output would go is refused, not wiped."""
+    path = tmp_path / "s.toml"
+    path.write_text(OPEN)
+    mine = tmp_path / "out" / "vertical_square_15mT"
+    mine.mkdir(parents=True)
+    (mine / "notes.txt").write_text("mine")
+    before = snapshot(tmp_path)
+    refused(capsys, ["run", str(path), "--out", str(tmp_path / "out")], "not written by twin")
+    assert snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("kind", ["user file", "fifo", "link", "folder"])
+def test_field_fit_writes_only_where_twin_may(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
+    target = tmp_path / "cal.json"
+    if kind == "user file":
+        target.write_text("{}")
+    elif kind == "fifo":
+        os.mkfifo(target)
+    elif kind == "link":
+        (tmp_path / "elsewhere.json").write_text("precious")
+        target.symlink_to(tmp_path / "elsewhere.json")
+    else:
+        target.mkdir()
+    before = snapshot(tmp_path)
+    refused(capsys, ["field", "fit", "--points", "20", "--out", str(target)], "cal.json")
+    assert snapshot(tmp_path) == before
+
+
+def test_an_output_folder_that_is_a_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(OPEN)
+    (tmp_path / "out").write_text("not a folder")
+    before = snapshot(tmp_path)
+    refused(capsys, ["run", str(path), "--out", str(tmp_path / "out" / "x")], "out")
+    assert snapshot(tmp_path) == before
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing_behind(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """ENOSPC while the run writes its report: one line naming the file and the reason; the
+    temporary folder is gone and the earlier result is untouched."""
+    path = tmp_path / "s.toml"
+    path.write_text(
+        'name = "full"\nconfiguration = "vertical"\nmagnets = 2\nduration_s = 0.5\n'
+        '[control]\nkind = "field"\npoints = [[0, 5, 0, -10]]\n'
+    )
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "earlier.txt").write_text("a user's earlier result")
+    before = snapshot(tmp_path)
+    real_write_text = Path.write_text
+
+    def full_disk(self: Path, *args: object, **kwargs: object) -> int:
+        if self.name == "report.md":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self))
+        return real_write_text(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Path, "write_text", full_disk)
+    line = refused(capsys, ["run", str(path), "--out", str(tmp_path / "out"), "--no-progress"], "")
+    assert "report.md" in line and "No space left on device" in line
+    assert snapshot(tmp_path) == before

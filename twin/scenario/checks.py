@@ -1,0 +1,75 @@
+"""Checks a scenario can only pass against the coils and the tube, run when it is built and
+before anything runs: each failure names the scenario key to change."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from twin.controller.programme import FieldProgramme
+from twin.errors import TwinError
+from twin.field import CoilSystem, FieldSource, currents_for_field
+from twin.scenario.schema import ClosedLoop, Scenario, Schedule, Trajectory
+
+FEASIBILITY_SAMPLES = 64
+
+
+def check_path_in_workspace(
+    config: Trajectory | ClosedLoop, coils: CoilSystem, rotation: np.ndarray
+) -> None:
+    """The path's farthest points, set off across the base axis from the straight tube's tip
+    (the workspace centre: `mount_position`), must lie in the coils' workspace, where the
+    field map holds."""
+    offsets = config.extremes()
+    points = offsets @ rotation[:, 1:].T
+    outside = ~coils.contains(points)
+    if outside.any():
+        far = 1e3 * offsets[np.argmax(outside)]
+        keys = "control.amplitude_mm" + (
+            " or control.centre_mm" if isinstance(config, ClosedLoop) else ""
+        )
+        raise TwinError(
+            f"the tip path reaches ({far[0]:.1f}, {far[1]:.1f}) mm across the base axis, "
+            f"outside the {coils.name} workspace — lower {keys}"
+        )
+
+
+def strongest_field(field_map: FieldSource, point: np.ndarray, limits: np.ndarray) -> float:
+    """The largest |B| (T) the coils can make at `point`: the field is linear in the currents,
+    so its largest magnitude is at a corner of the box of current limits."""
+    beta = field_map.unit_field(point[None])[0]
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=3))) * limits
+    return float(np.linalg.norm(corners @ beta.T, axis=1).max())
+
+
+def check_closed_loop_fields(
+    config: ClosedLoop, field_map: FieldSource, tip: np.ndarray, limits: np.ndarray
+) -> None:
+    strongest = 1e3 * strongest_field(field_map, tip, limits)
+    for key in ("max_field_mT", "plan_field_mT"):
+        value = getattr(config, key)
+        if value > strongest:
+            raise TwinError(
+                f"control.{key} = {value:g} mT: the coils make at most {strongest:.1f} mT at "
+                "the tip, in any direction — lower it"
+            )
+
+
+def check_feasible(scenario: Scenario, controller: FieldProgramme, tip: np.ndarray) -> None:
+    """Refuse, before running, a programme whose field the coils cannot make at the tip."""
+    c = scenario.control
+    times = (
+        np.array([row[0] for row in c.points])
+        if isinstance(c, Schedule)
+        else np.linspace(0, scenario.duration_s, FEASIBILITY_SAMPLES)
+    )
+    for t in times:
+        wanted = controller.wanted_field(t)
+        result = currents_for_field(controller.field_model, wanted, tip, controller.limits)
+        if result.saturated:
+            raise TwinError(
+                f"the coils cannot make {1e3 * np.linalg.norm(wanted):.1f} mT at the tip at "
+                f"t = {t:.2f} s (only {100 * result.scale:.0f} % of it within the current "
+                "limits) — lower control.B_max_mT or the schedule's field"
+            )
