@@ -1,17 +1,112 @@
-"""`twin bench loop`: the closed loop's real-time factor at 6.5 Hz and 100 Hz control, and
-the cost of one fusion update (model solve + FBG reconstruction + Kalman) and one control
-update (PI + field + inverse map), measured on a settled closed-loop run."""
+"""`twin bench loop`: the closed loop's real-time factor at 6.5 Hz and 100 Hz control, where
+its time goes, and how close it runs to the bare physics.
+
+Each scenario is built once (the fibre calibrated as in a run) and run twice from reset:
+first as `twin run` runs it, for `real_time_factor`; then with every stage's method wrapped
+in a timing proxy, for the breakdown. The proxies live here only, so the loop itself carries
+no instrumentation; they cost a few hundred ns per call, which lands in `record_us`.
+
+    plant_mujoco_us_per_step  mj_step1/2 and the wrench, per physics step
+    plant_field_us_per_step   the plant's field and gradient at the magnets, per physics step
+    sensors_us_per_tick       every sensor's measure, per control tick
+    fusion_us, control_us     estimator and controller update, per control tick
+    record_us                 the rest, per control tick: the loop's state copies, samples,
+                              health counts
+    mj_step_real_time_factor  bare mj_step on the same model and state: the ceiling
+    share_of_ceiling          real_time_factor / mj_step_real_time_factor
+
+`fusion_update_us` and `control_update_us` repeat one update on the last tick's inputs
+(best of five), as a steadier figure than the in-loop means.
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
 
 from twin.bench.timing import emit, us_per_call
+from twin.loop import SimLoop
 from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
 from twin.scenario.schema import load_scenario
 
 SIMULATED = 10.0  # s of each closed-loop scenario
+CEILING_STEPS = 2000  # bare mj_steps timed for the ceiling
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+    def wrap(self, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - start
+
+        return timed
+
+
+class _TimedField:
+    """The plant's field source behind a clock (the plant may share it with the model)."""
+
+    def __init__(self, field: Any, clock: _Clock) -> None:
+        self.field = field
+        self.field_and_gradient = clock.wrap(field.field_and_gradient)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.field, name)
+
+
+def breakdown(loop: SimLoop, duration: float) -> dict[str, float]:
+    """Run `loop` from reset for `duration` s with its stages timed; per-step/tick means."""
+    clocks = {k: _Clock() for k in ("step", "field", "sensors", "fusion", "control")}
+    plant, field = loop.plant, loop.plant.field
+    stages = [
+        (plant, "step", clocks["step"]),
+        (loop.estimator, "update", clocks["fusion"]),
+        (loop.controller, "update", clocks["control"]),
+        *((s, "measure", clocks["sensors"]) for s in loop.sensors),
+    ]
+    for obj, name, clock in stages:
+        setattr(obj, name, clock.wrap(getattr(obj, name)))
+    plant.field = _TimedField(field, clocks["field"])
+    try:
+        loop.reset()
+        start = time.perf_counter()
+        loop.run(duration)
+        wall = time.perf_counter() - start
+    finally:
+        for obj, name, _ in stages:
+            delattr(obj, name)  # the class's method shows through again
+        plant.field = field
+    steps, ticks = round(loop.time / plant.timestep), max(loop.health.ticks, 1)
+    seconds = {k: c.seconds for k, c in clocks.items()}
+    rest = wall - sum(v for k, v in seconds.items() if k != "field")
+    return {
+        "plant_mujoco_us_per_step": (seconds["step"] - seconds["field"]) / steps * 1e6,
+        "plant_field_us_per_step": seconds["field"] / steps * 1e6,
+        "sensors_us_per_tick": seconds["sensors"] / ticks * 1e6,
+        "fusion_us": seconds["fusion"] / ticks * 1e6,
+        "control_us": seconds["control"] / ticks * 1e6,
+        "record_us": rest / ticks * 1e6,
+    }
+
+
+def ceiling(loop: SimLoop) -> float:
+    """Real-time factor of bare mj_step on the plant's model, from its current state."""
+    model = loop.plant.model
+    data = mujoco.MjData(model)
+    mujoco.mj_copyData(data, model, loop.plant.data)
+    mujoco.mj_step(model, data, 10)
+    start = time.perf_counter()
+    mujoco.mj_step(model, data, CEILING_STEPS)
+    return model.opt.timestep * CEILING_STEPS / (time.perf_counter() - start)
 
 
 def run(as_json: bool) -> None:
@@ -30,12 +125,18 @@ def run(as_json: bool) -> None:
         control_us = us_per_call(
             lambda lp=loop, e=last.estimate, t=state.time: lp.controller.update(t, e)
         )
+        bare = ceiling(loop)
+        stages = breakdown(loop, SIMULATED)
+        rtf = SIMULATED / wall
         rows.append(
             {
                 "scenario": name,
                 "control_hz": scenario.rates.control_hz,
                 "fidelity": scenario.fidelity,
-                "real_time_factor": SIMULATED / wall,
+                "real_time_factor": rtf,
+                "mj_step_real_time_factor": bare,
+                "share_of_ceiling": rtf / bare,
+                **stages,
                 "fusion_update_us": fusion_us,
                 "control_update_us": control_us,
             }
