@@ -86,8 +86,8 @@ def main() -> None:
     now = pin_all()
     if "--check" in sys.argv:
         diff = gaps(json.loads(PIN.read_text()), now)
-        worst = max(diff, key=diff.get)
-        print(f"worst gap {diff[worst]:.3g} at {worst}")
+        for key in sorted(diff, key=diff.get, reverse=True)[:12]:
+            print(f"{diff[key]:.3g}  {key}")
         return
     PIN.parent.mkdir(parents=True, exist_ok=True)
     PIN.write_text(json.dumps(now, indent=1) + "\n")

@@ -77,7 +77,9 @@ def breakdown(loop: SimLoop, duration: float) -> dict[str, float]:
         setattr(obj, name, clock.wrap(getattr(obj, name)))
     plant.field = _TimedField(field, clocks["field"])
     try:
-        loop.reset()
+        loop.reset()  # settles the plant: steps that are no part of the run
+        for clock in clocks.values():
+            clock.seconds = 0.0
         start = time.perf_counter()
         loop.run(duration)
         wall = time.perf_counter() - start
