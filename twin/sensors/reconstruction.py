@@ -28,11 +28,6 @@ from twin.sensors.fbg import FbgMeasurement, Fibre
 
 STEP = 0.5e-3  # m, integration step; each step is an exact rotation, so this only resolves κ(s)
 CALIBRATION_POINTS = 20  # arc lengths per shape at which the registration compares positions
-# The registration's least-squares tolerances. scipy's defaults (1e-8) stop the fit where the
-# residual is flat to 1e-8, which in the poorly determined twist rate leaves ~1e-5 rad/m to
-# chance: a 1e-16 change in the plant moved it by 3e-5 rad/m and the closed loop's tips by
-# 7e-9 m. Converged to 1e-12 the fit is a function of its data, not of its stopping point.
-CALIBRATION_TOLERANCE = 1e-12
 
 
 @dataclass(frozen=True)
@@ -196,14 +191,7 @@ def calibrate(
 
     start = _initial_guess(reconstruction, wavelengths, targets)
     scale = np.array([1.0, 1.0 / reconstruction.length, 1.0])
-    solution = least_squares(
-        residuals,
-        start,
-        x_scale=scale,
-        ftol=CALIBRATION_TOLERANCE,
-        xtol=CALIBRATION_TOLERANCE,
-        gtol=CALIBRATION_TOLERANCE,
-    )
+    solution = least_squares(residuals, start, x_scale=scale)
     offset, rate, gain = solution.x
     return Calibration(float(np.angle(np.exp(1j * offset))), float(rate), float(gain))
 
