@@ -118,3 +118,69 @@ def test_bad_coil_files_give_one_line_errors(tmp_path: Path, old, new, message) 
         load_coils(path)
     assert message in str(error.value)
     assert "\n" not in str(error.value)
+
+
+def _magpylib_field(points: np.ndarray, f: Filaments) -> np.ndarray:
+    """The filaments' B through magpylib's own loop formula (the truth before it was
+    compiled): the independent check of the compiled kernel."""
+    rho = points.copy()
+    rho[:, f.axis] = 0.0
+    r = np.linalg.norm(rho, axis=1)
+    z = points[:, f.axis, None] - f.offsets
+    shape = z.shape
+    h = magpylib.core.current_circle_Hfield(
+        r0=np.broadcast_to(f.radii, shape).ravel(),
+        r=np.broadcast_to(r[:, None], shape).ravel(),
+        z=z.ravel(),
+        i0=np.broadcast_to(f.turns, shape).ravel(),
+    )
+    h_r, h_z = h[0].reshape(shape).sum(axis=1), h[2].reshape(shape).sum(axis=1)
+    safe_r = np.where(r > 0, r, 1.0)
+    b = magpylib.mu_0 * h_r[:, None] * rho / safe_r[:, None]
+    b[:, f.axis] = magpylib.mu_0 * h_z
+    return b
+
+
+def _awkward_points() -> np.ndarray:
+    """Random workspace points, and points on, next to (ρ → 0) and far off each axis."""
+    rng = np.random.default_rng(11)
+    points = rng.uniform(-0.07, 0.07, (400, 3))
+    for axis in range(3):
+        block = points[100 * axis : 100 * axis + 40]
+        across = [k for k in range(3) if k != axis]
+        block[:20, across] = 0.0  # on the axis
+        block[20:, across] *= 10.0 ** rng.uniform(-12, -3, (20, 1))  # approaching it
+    points[300:340] *= 1.6  # off-centre, beyond the workspace, still inside the windings
+    points[340] = 0.0
+    return points
+
+
+def test_compiled_loop_field_matches_magpylib_everywhere(coils) -> None:
+    from twin.field.biot_savart import MU_0 as COMPILED_MU_0
+
+    assert magpylib.mu_0 == COMPILED_MU_0
+    points = _awkward_points()
+    for pair in coils.pairs:
+        f = pair_filaments(pair, coils.loops_axial, coils.loops_radial)
+        expected = _magpylib_field(points, f)
+        atol = 1e-15 * np.abs(expected).max()
+        np.testing.assert_allclose(filament_field(points, f), expected, rtol=1e-9, atol=atol)
+
+
+def test_truth_gradient_is_the_central_difference_of_magpylib(coils, truth) -> None:
+    """field_and_gradient keeps its definition: B at p and (B(p + h e_j) − B(p − h e_j))/2h."""
+    from twin.field.biot_savart import GRADIENT_STEP as h
+
+    points = _awkward_points()[::5]
+    currents = np.array([14.0, -9.0, 17.0])
+    filaments = [pair_filaments(p, coils.loops_axial, coils.loops_radial) for p in coils.pairs]
+
+    def field(p: np.ndarray) -> np.ndarray:
+        return sum(c * _magpylib_field(p, f) for c, f in zip(currents, filaments, strict=True))
+
+    b, g = truth.field_and_gradient(points, currents)
+    np.testing.assert_allclose(b, field(points), rtol=1e-9, atol=1e-15 * np.abs(b).max())
+    expected = np.stack(
+        [(field(points + h * e) - field(points - h * e)) / (2 * h) for e in np.eye(3)], axis=2
+    )
+    np.testing.assert_allclose(g, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
