@@ -112,3 +112,63 @@ def test_stations_must_leave_room_for_the_gauge():
     near_base = replace(FIBRE, stations=(0.5e-3, 26e-3, 43e-3, 61e-3))
     with pytest.raises(TwinError, match="station_arc_mm"):
         FbgSensor(CHAIN, near_base)
+
+
+def _bishop_in_numpy(steps, curvatures, base_position, base_rotation):
+    """The Bishop-frame integration as numpy wrote it before it was compiled: the reference."""
+    omega = np.zeros((*curvatures.shape[:2], 3))
+    omega[..., 1] = -curvatures[..., 1]
+    omega[..., 2] = curvatures[..., 0]
+    theta = steps[None, :, None] * omega
+    t = np.linalg.norm(theta, axis=-1)[..., None, None]
+    a = np.sinc(t / np.pi)
+    b = 0.5 * np.sinc(t / (2 * np.pi)) ** 2
+    c = np.divide(1 - a, t**2, out=np.full_like(t, 1 / 6), where=t > 0)
+    hat = np.zeros((*theta.shape[:-1], 3, 3))
+    hat[..., 0, 1], hat[..., 0, 2], hat[..., 1, 2] = -theta[..., 2], theta[..., 1], -theta[..., 0]
+    hat = hat - np.swapaxes(hat, -1, -2)
+    squared = hat @ hat
+    turns = np.eye(3) + a * hat + b * squared
+    advances = (np.eye(3) + b * hat + c * squared)[..., :, 0]
+    batch, count = curvatures.shape[:2]
+    rotations = np.empty((batch, count + 1, 3, 3))
+    positions = np.empty((batch, count + 1, 3))
+    rotations[:, 0], positions[:, 0] = base_rotation, base_position
+    for m in range(count):
+        positions[:, m + 1] = positions[:, m] + steps[m] * np.einsum(
+            "bij,bj->bi", rotations[:, m], advances[:, m]
+        )
+        rotations[:, m + 1] = rotations[:, m] @ turns[:, m]
+    return positions, rotations
+
+
+def test_compiled_bishop_integration_matches_the_numpy_one() -> None:
+    from twin.sensors.reconstruction import integrate_bishop
+
+    rng = np.random.default_rng(5)
+    steps = np.full(200, 0.5e-3)
+    curvatures = rng.normal(0.0, 20.0, (3, 200, 2))
+    curvatures[0, :50] = 0.0  # straight: t = 0 exactly
+    base = mount_rotation("horizontal45")
+    expected = _bishop_in_numpy(steps, curvatures, np.array([0.01, -0.02, 0.03]), base)
+    got = integrate_bishop(steps, curvatures, np.array([0.01, -0.02, 0.03]), base)
+    np.testing.assert_allclose(got[0], expected[0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got[1], expected[1], rtol=0, atol=1e-14)
+
+
+def test_rotation_vectors_match_scipy() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from twin.sensors.centreline import rotation_vectors
+
+    rng = np.random.default_rng(8)
+    directions = rng.normal(size=(300, 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    vectors = directions * 10.0 ** rng.uniform(-9, np.log10(1.5), (300, 1))  # up to 86°
+    vectors[0] = 0.0
+    matrices = Rotation.from_rotvec(vectors).as_matrix()
+    np.testing.assert_allclose(rotation_vectors(matrices), vectors, rtol=1e-12, atol=1e-15)
+    wide = Rotation.from_rotvec([[0.0, 3.0, 0.0], [2.0, -1.0, 0.5]]).as_matrix()  # > 90°
+    np.testing.assert_allclose(
+        rotation_vectors(wide), Rotation.from_matrix(wide).as_rotvec(), atol=1e-15
+    )

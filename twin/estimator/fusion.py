@@ -27,6 +27,7 @@ from twin.estimator.angles import rotation_towards, tip_angles, tip_axis
 from twin.estimator.model import ModelEstimator
 from twin.loop import Estimate
 from twin.sensors import FbgMeasurement, ShapeReconstruction
+from twin.sensors.reconstruction import interpolation_weights
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,7 @@ class FusionEstimator:
         self.base_rotation = base_rotation
         self.position = DisturbanceObserver(3, position_noise, dt)
         self.angles = DisturbanceObserver(2, angle_noise, dt)
+        self._segment_weights: tuple[object, np.ndarray] | None = None
 
     def reset(self) -> None:
         self.model.reset()
@@ -132,6 +134,16 @@ class FusionEstimator:
             dropped=() if fbg is not None else ("fbg",),
         )
 
+    def _weights(self) -> np.ndarray:
+        """(S, M) interpolation from the reconstruction's grid to the segment ends: what
+        `FibreShape.positions_at` computes, made once per reconstruction."""
+        held = self._segment_weights
+        if held is None or held[0] is not self.reconstruction:
+            grid = self.reconstruction.arcs
+            held = (self.reconstruction, interpolation_weights(grid, self.segment_arcs))
+            self._segment_weights = held
+        return held[1]
+
     def _fbg_estimate(self, time: float, measurement: object) -> Estimate | None:
         if not isinstance(measurement, FbgMeasurement):
             return None  # no sample yet, or the sensor dropped out
@@ -140,6 +152,6 @@ class FusionEstimator:
             time=time,
             tip_position=shape.tip_position,
             tip_rotation=shape.tip_rotation,
-            segment_positions=shape.positions_at(self.segment_arcs),
+            segment_positions=np.einsum("am,...mi->...ai", self._weights(), shape.positions),
             magnet_positions=shape.tip_position[None, :],
         )

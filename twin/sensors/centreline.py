@@ -44,5 +44,25 @@ def gauge_curvatures(
     """
     _, before = frames_at(truth, link_starts, stations - gauge / 2)
     _, after = frames_at(truth, link_starts, stations + gauge / 2)
-    phi = Rotation.from_matrix(np.swapaxes(before, 1, 2) @ after).as_rotvec()
+    phi = rotation_vectors(np.swapaxes(before, 1, 2) @ after)
     return np.stack([phi[:, 2], -phi[:, 1]], axis=1) / gauge
+
+
+def rotation_vectors(rotations: np.ndarray) -> np.ndarray:
+    """(K, 3) rotation vectors of rotation matrices (K, 3, 3): what scipy's
+    `Rotation.from_matrix(r).as_rotvec()` gives, to round-off, at a tenth of its cost.
+
+    sin θ n is the skew part of R and cos θ = (tr R − 1)/2, so θ = atan2(|sin θ n|, cos θ)
+    loses no precision as θ → 0; near θ = π the skew part vanishes and scipy takes over
+    (a gauge's bend never comes near it)."""
+    r = rotations
+    skew = 0.5 * np.stack(
+        [r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1
+    )
+    cos = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
+    if not (cos > 0.0).all():  # beyond 90°: the quaternion route holds up to π
+        return Rotation.from_matrix(r).as_rotvec()
+    sin = np.sqrt(np.einsum("ki,ki->k", skew, skew))
+    angle = np.arctan2(sin, cos)
+    scale = np.divide(angle, sin, out=np.ones_like(sin), where=sin > 0)  # θ / sin θ → 1
+    return skew * scale[:, None]

@@ -111,6 +111,7 @@ class FbgSensor:
         # One segment (two pitches) spans one y-primary and one z-primary joint wherever it
         # sits, so the gauge sees both bending planes; it stands for the grating length.
         self.gauge = 2 * chain.pitch
+        self._offsets = fibre.core_offsets(self.twist())  # fixed by the config: made once
         if np.any(self._stations - self.gauge / 2 < 0) or np.any(
             self._stations + self.gauge / 2 > chain.length
         ):
@@ -131,7 +132,8 @@ class FbgSensor:
     def wavelengths(self, curvatures: np.ndarray, time: float) -> np.ndarray:
         """(K, C) noisy wavelengths for the tube's curvature vectors (K, 2) at the stations."""
         followed = self.config.curvature_transfer * np.asarray(curvatures)
-        strains = core_strains(self.fibre, followed, self.twist(), self.config.axial_strain)
+        # core_strains, with the cores' offsets made once
+        strains = self.config.axial_strain - np.einsum("kcj,kj->kc", self._offsets, followed)
         clean = bragg_wavelengths(self.fibre, strains, self.config.temperature_drift * time)
         return clean + self._rng.normal(0.0, self.config.noise, clean.shape)
 

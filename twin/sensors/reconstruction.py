@@ -17,7 +17,8 @@ curvature gain (the paper's FBG underestimated curvature, Section V).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -71,9 +72,25 @@ class ShapeReconstruction:
     base_rotation: np.ndarray  # (3, 3) its frame; column 0 along the tube
     calibration: Calibration = field(default_factory=Calibration)
 
-    @property
+    @functools.cached_property
     def arcs(self) -> np.ndarray:
-        return np.linspace(0.0, self.length, int(np.ceil(self.length / STEP)) + 1)
+        arcs = np.linspace(0.0, self.length, int(np.ceil(self.length / STEP)) + 1)
+        arcs.flags.writeable = False  # shared by every shape reconstructed
+        return arcs
+
+    @functools.cached_property
+    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """The integration steps (M,) and the (M, K) weights that carry κ from the stations
+        to each step's middle: fixed by the fibre and the length, so made once."""
+        arcs = self.arcs
+        middles = (arcs[:-1] + arcs[1:]) / 2
+        return np.diff(arcs), interpolation_weights(np.asarray(self.fibre.stations), middles)
+
+    @functools.cached_property
+    def _solver(self) -> np.ndarray:
+        """The per-station least-squares solver of `station_curvatures` for this calibration's
+        twist: it depends on nothing measured, so it is made once."""
+        return station_solver(self.fibre, self._twist(self.calibration))
 
     def curvatures(self, measurement: FbgMeasurement) -> np.ndarray:
         """(K, 2) calibrated tube curvature at the stations."""
@@ -83,35 +100,49 @@ class ShapeReconstruction:
         positions, rotations = self._integrate(measurement.wavelengths[None], self.calibration)
         return FibreShape(self.arcs, positions[0], rotations[0])
 
+    def _twist(self, calibration: Calibration) -> np.ndarray:
+        return calibration.twist_offset + calibration.twist_rate * np.asarray(self.fibre.stations)
+
     def _curvatures(self, wavelengths: np.ndarray, calibration: Calibration) -> np.ndarray:
-        stations = np.asarray(self.fibre.stations)
-        twist = calibration.twist_offset + calibration.twist_rate * stations
-        return calibration.curvature_gain * station_curvatures(self.fibre, wavelengths, twist)
+        solver = (
+            self._solver
+            if calibration is self.calibration
+            else station_solver(self.fibre, self._twist(calibration))
+        )
+        return calibration.curvature_gain * solve_stations(self.fibre, wavelengths, solver)
 
     def _integrate(
         self, wavelengths: np.ndarray, calibration: Calibration
     ) -> tuple[np.ndarray, np.ndarray]:
         """Shapes of a batch (B, K, C) of measurements: positions (B, M, 3), frames."""
-        arcs = self.arcs
-        middles = (arcs[:-1] + arcs[1:]) / 2
+        steps, weights = self._grid
         # Linear, extrapolated linearly to base and tip: the bending moment, and so κ, varies
         # smoothly and roughly linearly along the hanging tube (tip moment against the
         # magnets' weight). A natural cubic spline did no better on the long tube's shapes
         # (mean tip error 0.175 vs 0.186 mm without noise), holding the end values worse.
-        weights = interpolation_weights(np.asarray(self.fibre.stations), middles)
         along = np.einsum("mk,bkj->bmj", weights, self._curvatures(wavelengths, calibration))
-        return integrate_bishop(np.diff(arcs), along, self.base_position, self.base_rotation)
+        return integrate_bishop(steps, along, self.base_position, self.base_rotation)
 
 
 def station_curvatures(fibre: Fibre, wavelengths: np.ndarray, twist: np.ndarray) -> np.ndarray:
     """(..., K, 2) curvature vectors from wavelengths (..., K, C), for cores rolled by `twist`
     (K,): per station, least squares for (e, κ₁, κ₂) over all cores."""
+    return solve_stations(fibre, wavelengths, station_solver(fibre, twist))
+
+
+def station_solver(fibre: Fibre, twist: np.ndarray) -> np.ndarray:
+    """(K, 3, C) pseudo-inverses of each station's design matrix, for cores rolled by `twist`."""
+    offsets = fibre.core_offsets(twist)  # (K, C, 2)
+    design = np.concatenate([np.ones((*offsets.shape[:2], 1)), -offsets], axis=2)
+    return np.linalg.pinv(design)
+
+
+def solve_stations(fibre: Fibre, wavelengths: np.ndarray, solver: np.ndarray) -> np.ndarray:
+    """(..., K, 2) curvature vectors from wavelengths (..., K, C) by a `station_solver`."""
     strains = (wavelengths / np.asarray(fibre.bragg_wavelengths)[:, None] - 1) / (
         1 - fibre.photoelastic
     )
-    offsets = fibre.core_offsets(twist)  # (K, C, 2)
-    design = np.concatenate([np.ones((*offsets.shape[:2], 1)), -offsets], axis=2)
-    solution = np.einsum("kjc,...kc->...kj", np.linalg.pinv(design), strains)
+    solution = np.einsum("kjc,...kc->...kj", solver, strains)
     return solution[..., 1:]
 
 
@@ -133,39 +164,70 @@ def integrate_bishop(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate R′ = R[ω]×, ω = (0, −κ₂, κ₁), p′ = R e_x over steps h (M,) with curvature
     (B, M, 2) held over each step: R ← R exp(hω), p ← p + h R J(hω) e_x, both exact for
-    constant κ (J is the left Jacobian of SO(3)), so a circular arc comes out exactly."""
-    omega = np.zeros((*curvatures.shape[:2], 3))
-    omega[..., 1] = -curvatures[..., 1]
-    omega[..., 2] = curvatures[..., 0]
-    turns, advances = _exp_and_advance(steps[None, :, None] * omega)
-    batch, count = curvatures.shape[:2]
+    constant κ (J is the left Jacobian of SO(3)), so a circular arc comes out exactly.
+
+    The recursion runs compiled (numba): step by step in numpy it cost ~1 ms a shape."""
+    return _kernels().bishop(
+        np.ascontiguousarray(steps, dtype=float),
+        np.ascontiguousarray(curvatures, dtype=float),
+        np.ascontiguousarray(base_position, dtype=float),
+        np.ascontiguousarray(base_rotation, dtype=float),
+    )
+
+
+def _sinc(x: float) -> float:
+    """numpy's sinc, sin(πx)/(πx), as numpy computes it (x = 0 stands in as 1e-20)."""
+    y = np.pi * (x if x != 0.0 else 1.0e-20)
+    return np.sin(y) / y
+
+
+def _bishop_kernel(
+    steps: np.ndarray, curvatures: np.ndarray, base_position: np.ndarray, base_rotation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`integrate_bishop`'s recursion, with exp([θ]×) and J(θ) e_x by Rodrigues' formula:
+    sin t/t, (1 − cos t)/t² = ½ sinc²(t/2) and (1 − sin t/t)/t², written as the numpy
+    version was (tests/test_sensors_fbg.py keeps it as the reference)."""
+    batch, count = curvatures.shape[0], curvatures.shape[1]
     rotations = np.empty((batch, count + 1, 3, 3))
     positions = np.empty((batch, count + 1, 3))
-    rotations[:, 0] = base_rotation
-    positions[:, 0] = base_position
-    for m in range(count):
-        positions[:, m + 1] = positions[:, m] + steps[m] * np.einsum(
-            "bij,bj->bi", rotations[:, m], advances[:, m]
-        )
-        rotations[:, m + 1] = rotations[:, m] @ turns[:, m]
+    hat = np.zeros((3, 3))
+    squared = np.empty((3, 3))
+    turn = np.empty((3, 3))
+    advance = np.empty(3)
+    for b in range(batch):
+        rotations[b, 0] = base_rotation
+        positions[b, 0] = base_position
+        for m in range(count):
+            h = steps[m]
+            t0, t1, t2 = 0.0, h * -curvatures[b, m, 1], h * curvatures[b, m, 0]
+            t = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+            a = _sinc(t / np.pi)
+            s = _sinc(t / (2 * np.pi))
+            half = 0.5 * s**2
+            c = (1 - a) / t**2 if t > 0 else 1 / 6
+            hat[0, 1], hat[0, 2], hat[1, 2] = -t2, t1, -t0
+            hat[1, 0], hat[2, 0], hat[2, 1] = t2, -t1, t0
+            for i in range(3):
+                for j in range(3):
+                    total = 0.0
+                    for k in range(3):
+                        total += hat[i, k] * hat[k, j]
+                    squared[i, j] = total
+            for i in range(3):
+                for j in range(3):
+                    turn[i, j] = (1.0 if i == j else 0.0) + a * hat[i, j] + half * squared[i, j]
+                advance[i] = (1.0 if i == 0 else 0.0) + half * hat[i, 0] + c * squared[i, 0]
+            for i in range(3):
+                moved = 0.0
+                for j in range(3):
+                    moved += rotations[b, m, i, j] * advance[j]
+                positions[b, m + 1, i] = positions[b, m, i] + h * moved
+                for j in range(3):
+                    total = 0.0
+                    for k in range(3):
+                        total += rotations[b, m, i, k] * turn[k, j]
+                    rotations[b, m + 1, i, j] = total
     return positions, rotations
-
-
-def _exp_and_advance(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """exp([θ]×) and J(θ) e_x for rotation vectors θ (..., 3), by Rodrigues' formula with
-    sin t/t, (1 − cos t)/t², (t − sin t)/t³ written so that t → 0 loses no precision."""
-    t = np.linalg.norm(theta, axis=-1)[..., None, None]
-    a = np.sinc(t / np.pi)
-    b = 0.5 * np.sinc(t / (2 * np.pi)) ** 2
-    c = np.divide(1 - a, t**2, out=np.full_like(t, 1 / 6), where=t > 0)
-    hat = np.zeros((*theta.shape[:-1], 3, 3))
-    hat[..., 0, 1], hat[..., 0, 2], hat[..., 1, 2] = -theta[..., 2], theta[..., 1], -theta[..., 0]
-    hat = hat - np.swapaxes(hat, -1, -2)
-    squared = hat @ hat
-    identity = np.eye(3)
-    turn = identity + a * hat + b * squared
-    jacobian = identity + b * hat + c * squared
-    return turn, jacobian[..., :, 0]
 
 
 def _positions_at(grid: np.ndarray, positions: np.ndarray, arcs: np.ndarray) -> np.ndarray:
@@ -209,3 +271,19 @@ def _initial_guess(
     roll = np.angle(np.sum(seen_c * np.conj(sensed_c)))
     gain = np.sum(np.abs(seen_c)) / np.sum(np.abs(sensed_c))
     return np.array([roll, 0.0, gain])
+
+
+class _Kernels:
+    def __init__(self, bishop: Callable[..., tuple[np.ndarray, np.ndarray]]) -> None:
+        self.bishop = bishop
+
+
+@functools.cache
+def _kernels() -> _Kernels:
+    """Compiled on first use, not at import, as `twin.field.fitted._kernels` (importing numba
+    alone takes ~0.2 s); `cache=True` keeps the machine code in __pycache__."""
+    import numba
+
+    jit = numba.njit(cache=True)
+    globals()["_sinc"] = jit(_sinc)  # the kernel calls it by its global name
+    return _Kernels(jit(_bishop_kernel))
