@@ -416,3 +416,60 @@ def _thin(profile: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 BUILTINS = {"artery": artery, "heart": heart}
+
+
+def checks_of(g: Generated, reach: Reach) -> dict:
+    """The figures a folder records (mm): lumen checks, wall, coverage, reach."""
+    from twin.phantoms import checks
+
+    lumen = checks.lumen_check(g.hulls, g.centreline, g.radius)
+    wall = checks.wall_thickness(g.mesh, g.depth, outer_depth=0.9 * _min_wall(g))
+    reach_mm = {}
+    for name, target in g.targets.items():
+        clearance, bend = reach_clearance(g.depth, target, reach)
+        reach_mm[name] = {"clearance_mm": round(clearance / mm, 3), "bend_radius_mm": bend / mm}
+    return {
+        "watertight": checks.watertight_problem(g.mesh) is None,
+        "lumen_open": lumen.open,
+        "worst_hull_intrusion_mm": round(lumen.worst_intrusion / mm, 4),
+        "min_wall_mm": round(float(wall.min()) / mm, 3),
+        "wall_coverage": round(checks.wall_coverage(g.mesh, g.depth, g.hulls), 4),
+        "reach": reach_mm,
+    }
+
+
+def _min_wall(g: Generated) -> float:
+    walls = [v for k, v in g.parameters.items() if k.endswith("wall_mm")]
+    return min(walls) * mm
+
+
+def write_builtin(name: str, folder) -> Generated:
+    """Generate `name` and write its folder (tools/generate_phantoms.py)."""
+    from twin.phantoms.library import write_phantom
+    from twin.phantoms.part import centred_placement
+
+    reach = combined_reach()
+    g = BUILTINS[name](reach)
+    extent = float(g.mesh.bounds[1, 0] - g.entry_position[0])
+    placements = {
+        c: centred_placement(extent, g.entry_position, c) for c in ("vertical", "horizontal")
+    }
+    write_phantom(
+        folder,
+        name=g.name,
+        mesh=g.mesh,
+        hulls=g.hulls,
+        centreline=g.centreline,
+        radius=g.radius,
+        branch=g.branch,
+        branch_names=g.branch_names,
+        targets=g.targets,
+        entry_position=g.entry_position,
+        entry_rotation=g.entry_rotation,
+        placements=placements,
+        parameters={**g.parameters, "stage_retraction_mm": round((extent / 2 + 1e-3) / mm, 3)},
+        scaled=g.scaled,
+        collider=g.collider,
+        checks=checks_of(g, reach),
+    )
+    return g
