@@ -12,10 +12,12 @@ import typer
 from twin.bench.cli import app as bench_app
 from twin.errors import TwinError
 from twin.field.cli import app as field_app
+from twin.phantoms.cli import app as phantom_app
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
 app.add_typer(bench_app, name="bench", help="Benchmarks that print their figures (and --json).")
 app.add_typer(field_app, name="field", help="The PaCMag coil field: fit, validate, map.")
+app.add_typer(phantom_app, name="phantom", help="Phantoms: import your own mesh.")
 
 JsonFlag = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
 

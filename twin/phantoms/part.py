@@ -89,15 +89,20 @@ def placed(phantom: Phantom, placement: str | Placement) -> PhantomPart:
 
 
 def centred_placement(
-    extent: float, entry_position: np.ndarray, configuration: Configuration
+    extent: float,
+    entry_position: np.ndarray,
+    configuration: Configuration,
+    entry_rotation: np.ndarray | None = None,
 ) -> Placement:
-    """Entry on the tube's axis, the phantom's `extent` along it centred on the workspace.
+    """Entry on the tube's axis, facing along it, the phantom's `extent` along the axis
+    centred on the workspace.
 
     The tube's straight rest tip is at the workspace centre (`mount_position`): a scenario
     using this placement retracts the stage by `extent / 2 + ENTRY_GAP` so the tip rests just
     in front of the entry, and inserts up to `extent` from there.
     """
-    rotation = mount_rotation(configuration)  # phantom x along the tube, y and z across
-    axis = rotation[:, 0]
-    entry_world = -extent / 2 * axis
-    return Placement(entry_world - rotation @ entry_position, rotation)
+    entry_rotation = np.eye(3) if entry_rotation is None else np.asarray(entry_rotation)
+    mount = mount_rotation(configuration)  # the entry's x along the tube, y and z across
+    rotation = mount @ entry_rotation.T
+    entry_world = -extent / 2 * mount[:, 0]
+    return Placement(entry_world - rotation @ np.asarray(entry_position), rotation)

@@ -1,0 +1,105 @@
+"""`twin phantom import`: a good mesh writes the folder; a bad one is one line, exit 2, and
+nothing written."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from twin.phantoms.library import load_phantom
+
+REPO = Path(__file__).resolve().parent.parent
+# Small CoACD settings: a 30 mm tube decomposes in about a second into ~20 hulls.
+FAST = [
+    "--threshold",
+    "0.02",
+    "--resolution",
+    "500",
+    "--mcts-iterations",
+    "20",
+    "--preprocess-resolution",
+    "30",
+]
+
+
+def twin(tmp: Path, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "TWIN_CACHE": str(tmp / "cache"), "PYTHONPATH": str(REPO)}
+    return subprocess.run(
+        [sys.executable, "-m", "twin.cli", "phantom", "import", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp,
+        env=env,
+    )
+
+
+def tube(path: Path, **kw) -> Path:
+    trimesh.creation.annulus(r_min=4.0, r_max=5.5, height=30.0, sections=32, **kw).export(path)
+    return path
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_good_mesh_writes_the_folder(tmp_path: Path) -> None:
+    mesh = tube(tmp_path / "tube.stl")
+    result = twin(tmp_path, str(mesh), "--name", "tube", *FAST)
+    assert result.returncode == 0, result.stderr
+    p = load_phantom(tmp_path / "phantoms" / "tube")
+    assert p.metadata["collider"]["representation"] == "coacd"
+    assert p.metadata["checks"]["lumen_open"] and len(p.hulls) >= 4
+    assert np.allclose(p.radius, 4e-3, atol=0.1e-3)  # the estimated clearance: r_min
+    assert np.allclose(p.centreline[:, :2], 0, atol=0.1e-3)  # along the tube's axis
+    assert abs(p.entry_rotation[2, 0]) == pytest.approx(1.0)
+    # a second import comes from the cache keyed by mesh hash + parameters
+    again = twin(tmp_path, str(mesh), "--name", "tube2", *FAST, "--out", "elsewhere")
+    assert again.returncode == 0 and "cached" in again.stdout
+    key = load_phantom(tmp_path / "elsewhere" / "tube2").metadata["collider"]["cache_key"]
+    assert key == p.metadata["collider"]["cache_key"]
+
+
+def _open_box(path: Path) -> Path:
+    box = trimesh.creation.box(extents=(10, 10, 10))
+    trimesh.Trimesh(box.vertices, box.faces[2:]).export(path)  # one side missing
+    return path
+
+
+def _nan(folder: Path) -> Path:
+    path = folder / "nan.stl"
+    path.write_text(
+        "solid x\nfacet normal 0 0 1\nouter loop\nvertex nan 0 0\nvertex 1 0 0\n"
+        "vertex 0 1 0\nendloop\nendfacet\nendsolid x\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize(
+    ("make", "args", "expected"),
+    [
+        (lambda d: (d / "junk.stl").write_bytes(b"\x00garbage") or d / "junk.stl", [], "mesh"),
+        (lambda d: (d / "empty.stl").write_text("") or d / "empty.stl", [], "mesh"),
+        (lambda d: _open_box(d / "open.stl"), [], "watertight"),
+        (_nan, [], "mesh"),
+        (lambda d: tube(d / "big.stl"), ["--scale", "1000"], "--scale"),
+        (lambda d: tube(d / "seal.stl"), ["--threshold", "0.9", "--max-hulls", "1"], "threshold"),
+    ],
+    ids=["unreadable", "empty", "not-watertight", "nan", "huge-scale", "sealed"],
+)
+def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args, expected):
+    mesh = make(tmp_path)
+    before = snapshot(tmp_path)
+    result = twin(tmp_path, str(mesh), "--name", "bad", *FAST, *args)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], lines
+    assert "Traceback" not in result.stderr
+    after = {k: v for k, v in snapshot(tmp_path).items() if not k.startswith("cache/")}
+    assert after == before

@@ -1,0 +1,223 @@
+"""`twin phantom import`: a user's mesh becomes a phantom folder (mm at this edge, SI inside).
+
+Every way the input can be bad is refused with one line (TwinError, exit status 2) before
+anything is written; the folder is written atomically.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import trimesh
+import typer
+
+from twin.errors import TwinError
+from twin.phantoms import checks, decompose
+from twin.phantoms.library import Placement, write_phantom
+
+app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+
+mm = 1e-3
+WORKSPACE_SPAN = 130 * mm  # PaCMag's workspace is a 65 mm-radius, 65 mm-high cylinder
+MIN_SPAN = 2 * mm
+
+
+def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
+    """The mesh in metres (the file in mm, times `scale`), refused unless it is usable."""
+    if not path.is_file():
+        raise TwinError(f"mesh {path} does not exist — check the path")
+    if path.suffix.lower() not in (".stl", ".obj"):
+        raise TwinError(f"mesh {path} is not .stl or .obj — export it as STL or OBJ")
+    try:
+        loaded = trimesh.load(path, force="mesh", process=True)
+    except Exception as error:  # trimesh raises many kinds for a bad file
+        raise TwinError(f"mesh {path} cannot be read ({error}) — is it a valid STL/OBJ?") from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise TwinError(f"mesh {path} is empty (no faces) — export the wall as a solid")
+    if not np.isfinite(loaded.vertices).all():
+        raise TwinError(f"mesh {path} has non-finite (NaN/inf) vertices — repair the export")
+    if not (np.isfinite(scale) and scale > 0):
+        raise TwinError(f"--scale must be a positive number (got {scale})")
+    mesh = loaded.copy()
+    mesh.apply_scale(scale * mm)
+    problem = checks.watertight_problem(mesh)
+    if problem:
+        raise TwinError(f"mesh {path}: {problem} — close its holes (e.g. in MeshLab) first")
+    span = float(np.max(mesh.extents))
+    if span > 2 * WORKSPACE_SPAN or span < MIN_SPAN:
+        raise TwinError(
+            f"mesh {path} is {span / mm:.4g} mm across at --scale {scale:g}, the workspace "
+            f"{WORKSPACE_SPAN / mm:.0f} mm: the file is read in mm — set --scale (e.g. 1000 "
+            "for metres, 25.4 for inches)"
+        )
+    return mesh
+
+
+def read_centreline(path: Path, scale: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """x_mm,y_mm,z_mm[,radius_mm] rows (the mesh's units, times `scale`) → m."""
+    try:
+        rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as error:
+        raise TwinError(f"centreline {path} cannot be read: {error}") from None
+    if rows.shape[1] not in (3, 4, 5) or len(rows) < 2 or not np.isfinite(rows).all():
+        raise TwinError(
+            f"centreline {path} needs ≥ 2 finite rows of x_mm,y_mm,z_mm[,radius_mm] "
+            "after a header line"
+        )
+    points = rows[:, :3] * scale * mm
+    radius = rows[:, 3] * scale * mm if rows.shape[1] >= 4 else None
+    return points, radius
+
+
+def estimate_centreline(mesh: trimesh.Trimesh, spacing: float = 1 * mm) -> np.ndarray:
+    """Centres of the lumen's cross-sections along the mesh's principal axis: for one
+    channel; give --centreline for a branching lumen."""
+    centre = mesh.vertices.mean(axis=0)
+    _, _, vt = np.linalg.svd(mesh.vertices - centre, full_matrices=False)
+    axis = vt[0]
+    s = (mesh.vertices - centre) @ axis
+    points = []
+    for t in np.arange(s.min() + spacing, s.max() - spacing / 2, spacing):
+        loops = _section_loops(mesh, centre + t * axis, axis)
+        if len(loops) < 2:
+            continue  # no hole here: not a lumen cross-section
+        inner = min(loops, key=lambda loop: float(np.ptp(loop, axis=0).max()))
+        points.append(inner.mean(axis=0))
+    if len(points) < 2:
+        raise TwinError(
+            "no lumen found in the mesh's cross-sections — give its centreline with --centreline"
+        )
+    return np.array(points)
+
+
+def _section_loops(mesh: trimesh.Trimesh, origin: np.ndarray, normal: np.ndarray):
+    """The closed loops (point sets) where a plane cuts the mesh."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    segments = trimesh.intersections.mesh_plane(mesh, normal, origin)
+    if len(segments) == 0:
+        return []
+    ends = segments.reshape(-1, 3)
+    _, index = np.unique(np.round(ends / 1e-9).astype(np.int64), axis=0, return_inverse=True)
+    index = index.reshape(-1, 2)
+    n = int(index.max()) + 1
+    graph = coo_matrix((np.ones(len(index)), (index[:, 0], index[:, 1])), shape=(n, n))
+    count, label = connected_components(graph, directed=False)
+    point_label = label[index.reshape(-1)]
+    return [ends[point_label == k] for k in range(count) if (point_label == k).sum() >= 6]
+
+
+def entry_pose(centreline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The first sample, x along the first few millimetres of the centreline."""
+    ahead = centreline[min(len(centreline) - 1, 3)] - centreline[0]
+    x = ahead / np.linalg.norm(ahead)
+    seed = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    y = np.cross(seed, x)
+    y /= np.linalg.norm(y)
+    return centreline[0].copy(), np.column_stack([x, y, np.cross(x, y)])
+
+
+@app.command("import")
+def import_mesh(
+    file: Annotated[Path, typer.Argument(help="The wall as a watertight .stl or .obj, in mm.")],
+    name: Annotated[str, typer.Option("--name", help="The phantom's name (folder name).")],
+    scale: Annotated[float, typer.Option(help="Multiply the file's coordinates first.")] = 1.0,
+    centreline: Annotated[
+        Path | None,
+        typer.Option(help="CSV x_mm,y_mm,z_mm[,radius_mm]; estimated for one channel if absent."),
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Parent folder; default ./phantoms.")] = None,
+    threshold: Annotated[float, typer.Option(help="CoACD concavity threshold.")] = 0.05,
+    max_hulls: Annotated[int, typer.Option(help="CoACD max_convex_hull (-1: no limit).")] = -1,
+    resolution: Annotated[int, typer.Option(help="CoACD sampling resolution.")] = 2000,
+    mcts_iterations: Annotated[int, typer.Option(help="CoACD MCTS iterations.")] = 150,
+    preprocess_resolution: Annotated[int, typer.Option(help="CoACD voxel resolution.")] = 50,
+    tolerance_mm: Annotated[
+        float, typer.Option(help="How far a hull may reach into the lumen's radius.")
+    ] = 0.2,
+) -> None:
+    """Decompose a user's mesh with CoACD and write a phantom folder, checked for an open lumen."""
+    if not name or any(c in name for c in "/\\") or name.startswith("."):
+        raise TwinError(f"--name {name!r} must be a plain folder name")
+    mesh = read_mesh(file, scale)
+    if centreline is not None:
+        points, radius = read_centreline(centreline, scale)
+    else:
+        points, radius = estimate_centreline(mesh), None
+    distance = checks.surface_distance(mesh, points)
+    inside = mesh.contains(points) if mesh.is_watertight else np.zeros(len(points), bool)
+    if inside.any():
+        raise TwinError(
+            f"{int(inside.sum())} centreline samples lie inside the wall material, not in the "
+            "lumen — check the centreline's units and --scale"
+        )
+    radius = distance if radius is None else radius
+    params = decompose.CoacdParams(
+        threshold=threshold,
+        max_convex_hull=max_hulls,
+        resolution=resolution,
+        mcts_iterations=mcts_iterations,
+        preprocess_resolution=preprocess_resolution,
+    )
+    start = time.perf_counter()
+    hulls, key, cached = decompose.coacd_hulls(mesh, params)
+    seconds = time.perf_counter() - start
+    report = checks.lumen_check(hulls, points, radius, tolerance_mm * mm)
+    if not report.open:
+        raise TwinError(
+            f"CoACD's {len(hulls)} hulls seal the lumen at {report.sealed_samples} centreline "
+            f"samples — try a smaller --threshold (now {threshold:g}) or no --max-hulls"
+        )
+    if not report.clearance_kept:
+        where = np.round(points[report.worst_sample] / mm, 1).tolist()
+        raise TwinError(
+            f"a hull reaches {report.worst_intrusion / mm:.2f} mm into the lumen at {where} mm "
+            f"(tolerance {tolerance_mm:g} mm) — try a smaller --threshold"
+        )
+    entry_position, entry_rotation = entry_pose(points)
+    folder = (out if out is not None else Path("phantoms")) / name
+    extent = float(np.max(((mesh.vertices - entry_position) @ entry_rotation)[:, 0]))
+    from twin.phantoms.part import centred_placement
+
+    placements: dict[str, Placement] = {
+        c: centred_placement(extent, entry_position, c, entry_rotation)
+        for c in ("vertical", "horizontal")
+    }
+    write_phantom(
+        folder,
+        name=name,
+        mesh=mesh,
+        hulls=hulls,
+        centreline=points,
+        radius=radius,
+        branch=np.zeros(len(points), dtype=int),
+        branch_names=("lumen",),
+        targets={"end": points[-1]},
+        entry_position=entry_position,
+        entry_rotation=entry_rotation,
+        placements=placements,
+        parameters={"source": str(file), "scale": scale, "file_units": "mm"},
+        scaled=f"the file's coordinates × {scale:g}, read in mm",
+        collider={
+            "representation": "coacd",
+            **{k: v for k, v in params.__dict__.items()},
+            "cache_key": key,
+            "mesh_hash": decompose.mesh_hash(mesh),
+            "decomposition_s": round(seconds, 2),
+            "cached": cached,
+        },
+        checks={
+            "watertight": True,
+            "lumen_open": report.open,
+            "worst_hull_intrusion_mm": round(report.worst_intrusion / mm, 4),
+            "centreline": "given" if centreline is not None else "estimated",
+        },
+    )
+    typer.echo(
+        f"wrote {folder}: {len(hulls)} hulls ({'cached' if cached else f'{seconds:.1f} s'}), "
+        f"worst intrusion {report.worst_intrusion / mm:.3f} mm"
+    )
