@@ -6,6 +6,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+import trimesh
 
 from twin.model.mjcf import TUBE_CONAFFINITY, TUBE_CONTYPE
 from twin.phantoms import names
@@ -68,9 +69,10 @@ def test_scene_compiles_without_warnings(name: str, mujoco_warnings: list[str]) 
         assert np.allclose(site, part.world(point[None])[0], atol=1e-9)
 
 
-def _push(name: str, configuration: str, branch: str, offset: float) -> float:
+def _push(name: str, configuration: str, branch: str, offset: float):
     """Lead the sphere along `branch` (after the parent) with its servo target `offset` beyond
-    the lumen wall on one side; return the deepest contact penetration (m)."""
+    the lumen wall on one side; return the deepest contact penetration (m), the probe's
+    positions in the phantom frame and the path's end there."""
     spec, part, phantom = scene(name, configuration)
     model = spec.compile()
     data = mujoco.MjData(model)
@@ -78,14 +80,20 @@ def _push(name: str, configuration: str, branch: str, offset: float) -> float:
     path, radius = part.world(phantom.centreline[keep]), phantom.radius[keep]
     side = part.rotation[:, 2]  # across the branches' plane: the undulating wall
     data.qpos[:] = path[0]
-    worst = 0.0
-    for point, r in zip(path[::4], radius[::4], strict=True):
-        data.ctrl[:] = point + side * (r - SPHERE + offset)
+    worst, visited = 0.0, []
+    ahead = np.array([radius[i : i + 10].min() for i in range(len(radius))])  # next 5 mm
+    # pressed `offset` into the wall, but never more than 0.25 mm into a narrowing ahead (the
+    # valve), which it would ram head-on instead of sliding along
+    lateral = np.minimum(radius + offset, ahead + 0.25 * mm) - SPHERE
+    for point, r in zip(path[::4], lateral[::4], strict=True):
+        data.ctrl[:] = point + side * r
         for _ in range(20):
             mujoco.mj_step(model, data)
             if data.ncon:
                 worst = max(worst, -float(data.contact.dist[: data.ncon].min()))
-    return worst
+        visited.append((data.qpos[:3] - part.position) @ part.rotation)
+    last = (data.ctrl - part.position) @ part.rotation
+    return worst, np.array(visited), last
 
 
 @pytest.mark.parametrize(
@@ -97,6 +105,13 @@ def _push(name: str, configuration: str, branch: str, offset: float) -> float:
     ],
 )
 def test_sphere_pushed_into_the_wall_stays_in_the_lumen(name, configuration, branch) -> None:
-    """Led 1 mm into the wall along the whole branch: the hulls hold it within 0.5 mm."""
-    penetration = _push(name, configuration, branch, 1 * mm)
+    """Led 1 mm into the wall along the whole branch: the hulls hold it within 0.5 mm, it
+    never leaves the lumen (through a gap between hulls) and it gets to the branch's end."""
+    penetration, visited, last_target = _push(name, configuration, branch, 1 * mm)
     assert 0 < penetration <= 0.5 * mm
+    wall = trimesh.load(load_phantom(name).visual_mesh)
+    wall.apply_scale(1e-3)
+    assert not wall.contains(visited).any()
+    _, distance, _ = trimesh.proximity.closest_point(wall, visited)
+    assert distance.min() >= SPHERE - 0.5 * mm
+    assert np.linalg.norm(visited[-1] - last_target) < 1.5 * mm  # held 1 mm short of it
