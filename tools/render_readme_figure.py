@@ -12,7 +12,7 @@ import numpy as np
 from twin.design import load_design
 from twin.field import currents_for_field, load_calibration, load_coils
 from twin.model.chain import build_chain
-from twin.model.mjcf import ModelOptions
+from twin.model.mjcf import build_spec
 from twin.paths import REPO
 from twin.plant import Plant
 
@@ -20,7 +20,8 @@ OUT = REPO / "docs" / "long_tube.png"
 
 if __name__ == "__main__":
     field = load_calibration()
-    plant = Plant(build_chain(load_design("long")), "long", ModelOptions(), field)
+    chain = build_chain(load_design("long"))
+    plant = Plant(build_spec(chain, "long").compile(), chain, field)
     angle = math.radians(60)
     wanted = 15e-3 * np.array([math.sin(angle), 0.0, -math.cos(angle)])
     tip = plant.state().magnet_positions[0]

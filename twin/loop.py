@@ -71,10 +71,13 @@ class Target:
 
 @dataclass(frozen=True)
 class Command:
+    """What the controller asks of the rig until its next tick."""
+
     currents: np.ndarray  # (3,) A, what the amplifiers are asked for
     field: np.ndarray  # (3,) T, the field the controller wanted at the tip
     saturated: bool  # the coils could not make it: `currents` were scaled down
     target: Target | None = None
+    stage_target: float | None = None  # m, where the insertion stage should go (None: stay)
 
 
 class Sensor(Protocol):
@@ -296,6 +299,8 @@ class SimLoop:
             return self._diverged(truth)
         command = self.controller.update(truth.time, estimate)
         self.plant.set_currents(command.currents)
+        if command.stage_target is not None:
+            self.plant.set_stage_target(command.stage_target)
         sample = Sample(truth, dict(self._measurements), estimate, command)
         self.samples.append(sample)
         self._count(sample)

@@ -16,9 +16,10 @@ import numpy as np
 from twin.bench.timing import emit, us_per_call
 from twin.design import load_design
 from twin.field import currents_for_field, load_calibration, load_coils
+from twin.model import names
 from twin.model.assets import SHIPPED_DESIGNS
 from twin.model.chain import FIDELITIES, Fidelity, build_chain
-from twin.model.mjcf import ModelOptions
+from twin.model.mjcf import ModelOptions, build_spec
 from twin.plant import Plant
 
 FIELD = np.array([0.0, 0.0, 25e-3])  # T: across the horizontal tube, lifting it
@@ -27,8 +28,9 @@ TIP_MOMENT = np.array([0.0, 1e-3, 0.0])  # N·m, for tools that load a bare mode
 
 def loaded_plant(design: str, fidelity: Fidelity) -> Plant:
     field = load_calibration()
+    chain = build_chain(load_design(design))
     plant = Plant(
-        build_chain(load_design(design)), design, ModelOptions(fidelity, "horizontal"), field
+        build_spec(chain, design, ModelOptions(fidelity, "horizontal")).compile(), chain, field
     )
     tip = plant.state().magnet_positions[0]
     plant.set_currents(currents_for_field(field, FIELD, tip, load_coils().current_limits).currents)
@@ -39,13 +41,10 @@ def loaded_plant(design: str, fidelity: Fidelity) -> Plant:
 
 def loaded_model(design: str, fidelity: Fidelity) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """A bare model on its stops under gravity and a constant tip moment."""
-    plant = Plant(
-        build_chain(load_design(design)),
-        design,
-        ModelOptions(fidelity, "horizontal"),
-        load_calibration(),
-    )
-    plant.data.xfrc_applied[plant.model.body("magnet0").id, 3:] = TIP_MOMENT
+    chain = build_chain(load_design(design))
+    spec = build_spec(chain, design, ModelOptions(fidelity, "horizontal"))
+    plant = Plant(spec.compile(), chain, load_calibration())
+    plant.data.xfrc_applied[plant.model.body(names.magnet(0)).id, 3:] = TIP_MOMENT
     mujoco.mj_step(plant.model, plant.data, round(3.0 / plant.timestep))
     return plant.model, plant.data
 

@@ -15,7 +15,9 @@ from typing import Literal
 import mujoco
 import numpy as np
 
+from twin.model import names
 from twin.model.chain import Chain, Fidelity, Flexure, first_bending_frequency
+from twin.model.scene import ScenePart, compose
 
 Configuration = Literal["vertical", "horizontal", "horizontal45"]
 CONFIGURATIONS: tuple[Configuration, ...] = ("vertical", "horizontal", "horizontal45")
@@ -76,117 +78,179 @@ def mount_rotation(configuration: Configuration) -> np.ndarray:
 
 def mount_position(chain: Chain, configuration: Configuration) -> np.ndarray:
     """The base sits so that the straight tube's tip is at the workspace centre."""
+    return base_position(chain.length, configuration)
+
+
+def base_position(length: float, configuration: Configuration) -> np.ndarray:
     axis = np.zeros(3)
     mujoco.mju_rotVecQuat(axis, np.array([1.0, 0.0, 0.0]), mount_quat(configuration))
-    return -chain.length * axis
+    return -length * axis
+
+
+STAGE_STROKE = 0.1  # m of travel, ±50 mm about the tube's nominal base
+STAGE_GAIN = 200.0  # N/m: the slide's position servo ...
+STAGE_DAMPING = 5.0  # N·s/m ... overdamped on the ~7 g it carries: a ~25 ms lag
+STAGE_MASS = 5e-3  # kg, the carriage
 
 
 def build_spec(chain: Chain, name: str, options: ModelOptions = ModelOptions()) -> mujoco.MjSpec:
-    spec = mujoco.MjSpec()
-    spec.modelname = f"{name}_{options.fidelity}"
-    spec.compiler.degree = False
-    spec.compiler.autolimits = True
-    spec.option.timestep = options.timestep
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
-    spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
-    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
+    """The tube on its mount (and stage, if asked): the scene every run starts from."""
+    return compose(f"{name}_{options.fidelity}", tube_parts(chain, options))
 
-    tilt = np.zeros(4)
-    mujoco.mju_axisAngle2Quat(tilt, np.array([0.0, 1.0, 0.0]), options.base_tilt)
-    quat = np.zeros(4)
-    mujoco.mju_mulQuat(quat, tilt, mount_quat(options.configuration))
-    position = np.zeros(3)
-    mujoco.mju_rotVecQuat(position, mount_position(chain, options.configuration), tilt)
-    mount = spec.worldbody.add_body(name="mount", pos=position, quat=quat)
-    mount.add_geom(
-        name="holder",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[2e-3, 4e-3, 4e-3],
-        pos=[-2e-3, 0, 0],
-        rgba=[0.3, 0.3, 0.35, 1],
-        contype=0,
-        conaffinity=0,
-    )
-    parent = mount
+
+def tube_parts(chain: Chain, options: ModelOptions) -> list[ScenePart]:
+    parts: list[ScenePart] = [
+        Physics(options.timestep),
+        Mount(options.configuration, options.base_tilt, chain.length),
+    ]
     if options.stage:
-        parent = mount.add_body(name="stage")
-        _add_inertial(parent, 5e-3, 0.0, (1e-7, 1e-7, 1e-7))
-        parent.add_joint(
-            name="stage",
+        parts.append(Stage())
+    parts.append(Tube(chain, options.fidelity))
+    return parts
+
+
+@dataclass(frozen=True)
+class Physics:
+    """Compiler and solver settings: SI units, radians, the measured integrator."""
+
+    timestep: float = TIMESTEP
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        spec.compiler.degree = False
+        spec.compiler.autolimits = True
+        spec.option.timestep = self.timestep
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
+        spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
+
+
+@dataclass(frozen=True)
+class Mount:
+    """The base holder, placed so that the straight tube's tip is at the workspace centre,
+    turned by the configuration and tilted by the plant's mounting error (rad about y)."""
+
+    configuration: Configuration
+    base_tilt: float
+    tube_length: float
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        tilt = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(tilt, np.array([0.0, 1.0, 0.0]), self.base_tilt)
+        quat = np.zeros(4)
+        mujoco.mju_mulQuat(quat, tilt, mount_quat(self.configuration))
+        position = np.zeros(3)
+        untilted = base_position(self.tube_length, self.configuration)
+        mujoco.mju_rotVecQuat(position, untilted, tilt)
+        mount = spec.worldbody.add_body(name=names.MOUNT, pos=position, quat=quat)
+        mount.add_geom(
+            name=names.HOLDER,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[2e-3, 4e-3, 4e-3],
+            pos=[-2e-3, 0, 0],
+            rgba=[0.3, 0.3, 0.35, 1],
+            contype=0,
+            conaffinity=0,
+        )
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A linear slide on the mount along the tube axis, position-servoed (the paper's linear
+    stage, Fig. 9): the tube is built on it. Its speed limit is the plant's, not the model's."""
+
+    stroke: float = STAGE_STROKE
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        half = self.stroke / 2
+        stage = spec.body(names.MOUNT).add_body(name=names.STAGE)
+        _add_inertial(stage, STAGE_MASS, 0.0, (1e-7, 1e-7, 1e-7))
+        stage.add_joint(
+            name=names.STAGE,
             type=mujoco.mjtJoint.mjJNT_SLIDE,
             axis=[1, 0, 0],
-            range=[-0.05, 0.05],
-            damping=5.0,
+            range=[-half, half],
+            damping=STAGE_DAMPING,
         )
         spec.add_actuator(
-            name="stage",
-            target="stage",
+            name=names.STAGE,
+            target=names.STAGE,
             trntype=mujoco.mjtTrn.mjTRN_JOINT,
-            gainprm=[200.0] + [0.0] * 9,
-            biasprm=[0.0, -200.0, -5.0] + [0.0] * 7,
+            gainprm=[STAGE_GAIN] + [0.0] * 9,
+            biasprm=[0.0, -STAGE_GAIN, -STAGE_DAMPING] + [0.0] * 7,
             biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-            ctrlrange=[-0.05, 0.05],
+            ctrlrange=[-half, half],
         )
 
-    alpha = 2 * DAMPING_RATIO / first_bending_frequency(chain, ARMATURE)
-    starts = chain.link_starts
-    for j, link in enumerate(chain.links):
-        body = parent.add_body(
-            name=f"link{j:02d}", pos=[starts[j] - starts[j - 1], 0, 0] if j else [0, 0, 0]
-        )
-        _add_inertial(body, link.mass, link.com, link.inertia)
-        length = 2 * link.com
-        body.add_geom(
-            name=f"link{j:02d}",
-            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-            size=[chain.radius, length / 2, 0],
-            pos=[length / 2, 0, 0],
-            quat=[math.sqrt(0.5), 0, math.sqrt(0.5), 0],
-            rgba=TUBE_RGBA,
-            contype=TUBE_CONTYPE,
-            conaffinity=TUBE_CONAFFINITY,
-            group=1,
-        )
-        if j:
-            _add_flexure_joints(body, chain.flexures[j - 1], j - 1, options.fidelity, alpha)
-        parent = body
 
-    _add_centreline_sites(spec, chain)
-    tip = parent
-    for k, centre in enumerate(chain.magnet_centres()):
-        magnet = tip.add_body(name=f"magnet{k}", pos=[centre - starts[-1], 0, 0])
-        _add_inertial(magnet, chain.magnet.mass, 0.0, chain.magnet.inertia)
-        magnet.add_site(name=f"magnet{k}", size=[2e-4, 0, 0])
-        magnet.add_geom(
-            name=f"magnet{k}",
-            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=[2e-3, chain.magnet_thickness / 2 * 0.98, 0],
-            quat=[math.sqrt(0.5), 0, math.sqrt(0.5), 0],
-            rgba=MAGNET_RGBA,
-            contype=TUBE_CONTYPE,
-            conaffinity=TUBE_CONAFFINITY,
-            group=1,
+@dataclass(frozen=True)
+class Tube:
+    """The notched tube as links and flexure hinges, its tip magnets and tip camera, built on
+    the stage if the scene has one, else on the mount."""
+
+    chain: Chain
+    fidelity: Fidelity
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        chain = self.chain
+        parent = spec.body(names.STAGE) or spec.body(names.MOUNT)
+        alpha = 2 * DAMPING_RATIO / first_bending_frequency(chain, ARMATURE)
+        starts = chain.link_starts
+        for j, link in enumerate(chain.links):
+            body = parent.add_body(
+                name=names.link(j), pos=[starts[j] - starts[j - 1], 0, 0] if j else [0, 0, 0]
+            )
+            _add_inertial(body, link.mass, link.com, link.inertia)
+            length = 2 * link.com
+            body.add_geom(
+                name=names.link(j),
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                size=[chain.radius, length / 2, 0],
+                pos=[length / 2, 0, 0],
+                quat=[math.sqrt(0.5), 0, math.sqrt(0.5), 0],
+                rgba=TUBE_RGBA,
+                contype=TUBE_CONTYPE,
+                conaffinity=TUBE_CONAFFINITY,
+                group=1,
+            )
+            if j:
+                _add_flexure_joints(body, chain.flexures[j - 1], j - 1, self.fidelity, alpha)
+            parent = body
+
+        _add_centreline_sites(spec, chain)
+        tip = parent
+        for k, centre in enumerate(chain.magnet_centres()):
+            magnet = tip.add_body(name=names.magnet(k), pos=[centre - starts[-1], 0, 0])
+            _add_inertial(magnet, chain.magnet.mass, 0.0, chain.magnet.inertia)
+            magnet.add_site(name=names.magnet(k), size=[2e-4, 0, 0])
+            magnet.add_geom(
+                name=names.magnet(k),
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=[2e-3, chain.magnet_thickness / 2 * 0.98, 0],
+                quat=[math.sqrt(0.5), 0, math.sqrt(0.5), 0],
+                rgba=MAGNET_RGBA,
+                contype=TUBE_CONTYPE,
+                conaffinity=TUBE_CONAFFINITY,
+                group=1,
+            )
+        end = chain.magnet_centres()[-1] + chain.magnet_thickness / 2 - starts[-1]
+        # MuJoCo cameras look along their -z with +y up: x_cam = -y, y_cam = z gives -z_cam = +x.
+        tip.add_camera(
+            name=names.TIP_CAMERA,
+            pos=[end, 0, 0],
+            xyaxes=[0, -1, 0, 0, 0, 1],
+            fovy=math.degrees(chain.camera_fov),  # MuJoCo takes fovy in degrees, always
         )
-    end = chain.magnet_centres()[-1] + chain.magnet_thickness / 2 - starts[-1]
-    # MuJoCo cameras look along their -z with +y up: x_cam = -y, y_cam = z gives -z_cam = +x.
-    tip.add_camera(
-        name="tip_camera",
-        pos=[end, 0, 0],
-        xyaxes=[0, -1, 0, 0, 0, 1],
-        fovy=math.degrees(chain.camera_fov),  # MuJoCo takes fovy in degrees, always
-    )
-    return spec
 
 
 def _add_centreline_sites(spec: mujoco.MjSpec, chain: Chain) -> None:
     """Sites on the tube axis: segment ends (shape metrics), FBG stations (the fibre channel
     is the tube's bore, so its centreline is the tube's) and the tip."""
-    named = [(f"segment{k:02d}", arc) for k, arc in enumerate(chain.segment_arcs())]
-    named += [(f"fbg{k}", arc) for k, arc in enumerate(chain.fibre_stations)]
-    named.append(("tip", chain.length))
+    named = [(names.segment(k), arc) for k, arc in enumerate(chain.segment_arcs())]
+    named += [(names.fbg_station(k), arc) for k, arc in enumerate(chain.fibre_stations)]
+    named.append((names.TIP, chain.length))
     for name, arc in named:
         link, offset = chain.locate(min(arc, np.nextafter(chain.length, 0)))
-        spec.body(f"link{link:02d}").add_site(name=name, pos=[offset, 0, 0], size=[2e-4, 0, 0])
+        spec.body(names.link(link)).add_site(name=name, pos=[offset, 0, 0], size=[2e-4, 0, 0])
 
 
 def _add_inertial(body: mujoco.MjsBody, mass: float, com: float, inertia) -> None:
@@ -209,7 +273,7 @@ def _add_flexure_joints(
         if fidelity == "planar" and not primary:
             continue
         joint = body.add_joint(
-            name=f"f{j:02d}_{name}",
+            name=names.flexure_joint(j, name),
             type=mujoco.mjtJoint.mjJNT_HINGE,
             axis=list(axis),
             stiffness=[stiffness, 0, 0],  # MuJoCo 4: polynomial terms in the angle

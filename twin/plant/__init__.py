@@ -1,5 +1,5 @@
 """Stage 3: the plant — the MuJoCo tube driven by the coil field's wrench on its magnets."""
 
-from twin.plant.plant import Plant, PlantState
+from twin.plant.plant import Plant, PlantState, StageDrive
 
-__all__ = ["Plant", "PlantState"]
+__all__ = ["Plant", "PlantState", "StageDrive"]

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 
 from twin.field import FieldSource, check_moments, magnet_wrench
+from twin.model import names
 from twin.model.chain import Chain
-from twin.model.mjcf import ModelOptions, build_spec
 
 ON_STOP = 0.99  # a primary flexure at ≥ 99 % of θ_i^max is on its stop
 PAST_STOP = 1.02  # beyond 102 % it has sailed past it: the model is wrong there
@@ -38,42 +38,69 @@ class PlantState:
     link_positions: np.ndarray  # (2N+1, 3) link frame origins: the base, then each joint
     link_rotations: np.ndarray  # (2N+1, 3, 3) link frames; column 0 is the local tube axis
     link_quaternions: np.ndarray  # (2N+1, 4) wxyz of the same frames (MuJoCo's xquat)
+    stage_position: float = 0.0  # m along the tube axis (the paper's p); 0 without a stage
+    wall_force: float = 0.0  # N, |net force| of the phantoms' walls on the tube
+    wall_depth: float = 0.0  # m, the deepest tube-wall penetration now (0: none)
+
+
+@dataclass(frozen=True)
+class StageDrive:
+    """The insertion stage's controller: it moves the slide's set point towards the target
+    no faster than `max_speed`, as a stage controller's velocity limit does."""
+
+    max_speed: float = 10e-3  # m/s
+    start: float = 0.0  # m, where it stands at rest
 
 
 class Plant:
+    """Steps a compiled scene: the tube (on its mount or stage) among whatever else the scene
+    holds, driven by the coil field on its tip magnets and by the stage's drive."""
+
     def __init__(
         self,
+        model: mujoco.MjModel,
         chain: Chain,
-        name: str,
-        options: ModelOptions,
         field: FieldSource,
         moment_scale: float = 1.0,
-        initial_qpos: np.ndarray | None = None,
+        rest_shape: np.ndarray | None = None,
+        stage: StageDrive = StageDrive(),
     ) -> None:
         self.chain = chain
         self.field = field
-        self.model = build_spec(chain, name, options).compile()
+        self.model = model
         self.data = mujoco.MjData(self.model)
         self.currents = np.zeros(3)
+        self.stage = stage
+        self.stage_target = stage.start
         # The magnets are consecutive bodies: a slice gives views, not copies, every step.
-        first = self.model.body("magnet0").id
+        first = self.model.body(names.magnet(0)).id
         self._magnets = slice(first, first + chain.magnet_count)
         self._moment = chain.dipole_moment * moment_scale
         self._segments = np.array(
-            [self.model.site(f"segment{k:02d}").id for k in range(len(chain.segment_arcs()))]
+            [self.model.site(names.segment(k)).id for k in range(len(chain.segment_arcs()))]
         )
-        self._tip = self.model.site("tip").id
-        self._links = np.array(
-            [self.model.body(f"link{j:02d}").id for j in range(len(chain.links))]
-        )
-        limited = np.flatnonzero(self.model.jnt_limited)
-        self._primary_qpos = self.model.jnt_qposadr[limited]
+        self._tip = self.model.site(names.TIP).id
+        self._links = np.array([self.model.body(names.link(j)).id for j in range(len(chain.links))])
+        primaries = [
+            names.flexure_joint(j, "beta" if f.primary == "y" else "gamma")
+            for j, f in enumerate(chain.flexures)
+        ]
+        self._primary_qpos = np.array([self.model.joint(n).qposadr[0] for n in primaries])
         self._limit = chain.flexures[0].limit
+        self._stage_qpos, self._stage_ctrl = _stage_indices(model)
+        tube = [j for j in range(model.njnt) if model.joint(j).name != names.STAGE]
+        self._tube_qpos = model.jnt_qposadr[tube]
+        self._wall_force, self._wall_depth = _sensor_slices(model)
+        self.worst_wall_depth = 0.0  # m, deepest penetration on any physics step since reset
         self._field_at_tip = np.zeros(3)
         # Start from rest: a tube released straight would fall onto its stops and bounce.
-        self._initial_qpos = self.model.qpos0.copy() if initial_qpos is None else initial_qpos
+        self._rest_shape = model.qpos0[self._tube_qpos] if rest_shape is None else rest_shape
         self.reset()
         check_moments(self._moment * self.data.xmat[self._magnets, 0::3])
+
+    @property
+    def has_stage(self) -> bool:
+        return self._stage_ctrl is not None
 
     @property
     def timestep(self) -> float:
@@ -81,6 +108,10 @@ class Plant:
 
     def set_currents(self, currents: np.ndarray) -> None:
         self.currents = np.asarray(currents, dtype=float).copy()
+
+    def set_stage_target(self, position: float) -> None:
+        """Where the stage should go (m); it gets there at its drive's speed limit."""
+        self.stage_target = float(position)
 
     def step(self) -> None:
         # mj_step1 brings the magnets' poses up to date before the wrench is computed.
@@ -92,7 +123,16 @@ class Plant:
         self.data.xfrc_applied[self._magnets, :3] = forces
         self.data.xfrc_applied[self._magnets, 3:] = torques
         self._field_at_tip = B[0]
+        if self._stage_ctrl is not None:
+            setpoint = self.data.ctrl[self._stage_ctrl]
+            reach = self.stage.max_speed * self.timestep
+            self.data.ctrl[self._stage_ctrl] = setpoint + min(
+                max(self.stage_target - setpoint, -reach), reach
+            )
         mujoco.mj_step2(self.model, self.data)
+        if self._wall_depth is not None:  # the contact sensors are evaluated in mj_step2
+            depth = -float(self.data.sensordata[self._wall_depth][0])
+            self.worst_wall_depth = max(self.worst_wall_depth, depth)
 
     def reset(self) -> None:
         """Put the tube at rest with the coils off, at time 0.
@@ -101,8 +141,11 @@ class Plant:
         their stops, where MuJoCo's limit rows are not yet active; a short settle lets them
         engage, so the run does not begin with a one-step fall past the stops."""
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:] = self._initial_qpos
+        self.data.qpos[self._tube_qpos] = self._rest_shape
         self.currents = np.zeros(3)
+        self.stage_target = self.stage.start
+        if self._stage_ctrl is not None:
+            self.data.qpos[self._stage_qpos] = self.data.ctrl[self._stage_ctrl] = self.stage.start
         for _ in range(round(REST_SETTLE / self.timestep)):
             self.step()
         self.data.qvel[:] = 0
@@ -110,6 +153,7 @@ class Plant:
         for i in range(len(WARNINGS)):
             self.data.warning[i].number = 0
         mujoco.mj_forward(self.model, self.data)
+        self.worst_wall_depth = 0.0
 
     def state(self) -> PlantState:
         primary = self.data.qpos[self._primary_qpos].copy()
@@ -126,6 +170,19 @@ class Plant:
             link_positions=self.data.xpos[self._links].copy(),
             link_rotations=self.data.xmat[self._links].reshape(-1, 3, 3).copy(),
             link_quaternions=self.data.xquat[self._links].copy(),
+            stage_position=(
+                float(self.data.qpos[self._stage_qpos]) if self._stage_qpos is not None else 0.0
+            ),
+            wall_force=(
+                float(np.linalg.norm(self.data.sensordata[self._wall_force][1:]))
+                if self._wall_force is not None
+                else 0.0
+            ),
+            wall_depth=(
+                max(0.0, -float(self.data.sensordata[self._wall_depth][0]))
+                if self._wall_depth is not None
+                else 0.0
+            ),
         )
 
     def warnings(self) -> dict[str, int]:
@@ -140,3 +197,25 @@ class Plant:
 
     def is_finite(self) -> bool:
         return bool(np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
+
+
+def _stage_indices(model: mujoco.MjModel) -> tuple[int | None, int | None]:
+    """qpos address and actuator index of the insertion stage, if the scene has one."""
+    try:
+        return int(model.joint(names.STAGE).qposadr[0]), int(model.actuator(names.STAGE).id)
+    except KeyError:
+        return None, None
+
+
+def _sensor_slices(model: mujoco.MjModel) -> tuple[slice | None, slice | None]:
+    """Where the wall-contact sensors' readings sit in sensordata, if the scene has them."""
+    found: list[slice | None] = []
+    for name in (names.WALL_FORCE, names.WALL_DEPTH):
+        try:
+            sensor = model.sensor(name)
+        except KeyError:
+            found.append(None)
+            continue
+        start = int(sensor.adr[0])
+        found.append(slice(start, start + int(sensor.dim[0])))
+    return found[0], found[1]

@@ -12,7 +12,7 @@ from twin.controller.pi import Gains, OrientationPI
 from twin.controller.programme import FieldSchedule
 from twin.controller.targets import plan_targets
 from twin.estimator.angles import tip_axis
-from twin.estimator.fusion import FusionEstimator, Noise
+from twin.estimator.fusion import FusionEstimator
 from twin.estimator.model import ModelEstimator
 from twin.loop import SimLoop, effective_rate, period_steps
 from twin.model.mjcf import mount_position, mount_rotation
@@ -22,13 +22,11 @@ from twin.scenario.parts import Parts
 from twin.scenario.schema import ClosedLoop, Scenario
 from twin.sensors import (
     Calibration,
-    FbgConfig,
     FbgMeasurement,
     FbgSensor,
     Fibre,
     ShapeReconstruction,
     StereoVision,
-    VisionConfig,
     VisionShape,
     calibrate,
 )
@@ -51,26 +49,9 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     for key in ("fbg_rate_hz", "vision_rate_hz"):
         period_steps(getattr(s, key), dt, f"sensors.{key}")
     fbg = FbgSensor(
-        parts.plant.chain,
-        Fibre.from_design(parts.design),
-        FbgConfig(
-            rate_hz=s.fbg_rate_hz,
-            noise=s.fbg_noise_pm * 1e-12,
-            twist_offset=math.radians(s.fbg_twist_deg),
-            twist_rate=math.radians(s.fbg_twist_rate_deg_per_mm) * 1e3,
-            curvature_transfer=s.fbg_curvature_transfer,
-            temperature_drift=s.temperature_drift_K_per_s,
-            seed=scenario.mismatch.seed,
-        ),
+        parts.plant.chain, Fibre.from_design(parts.design), s.fbg_config(scenario.mismatch.seed)
     )
-    vision = StereoVision(
-        parts.plant.chain,
-        VisionConfig(
-            rate_hz=s.vision_rate_hz,
-            noise=s.vision_noise_mm * 1e-3,
-            seed=scenario.mismatch.seed + 1,
-        ),
-    )
+    vision = StereoVision(parts.plant.chain, s.vision_config(scenario.mismatch.seed + 1))
     reconstruction = ShapeReconstruction(
         Fibre.from_design(parts.design), parts.nominal.length, base, rotation
     )
@@ -93,13 +74,8 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         reconstruction,
         parts.nominal.segment_arcs(),
         rotation,
-        Noise(
-            f.position_model_increment_mm * 1e-3,
-            f.position_model_disturbance_mm * 1e-3,
-            f.position_model_mm * 1e-3,
-            f.position_fbg_mm * 1e-3,
-        ),
-        Noise(*(math.radians(v) for v in _angle_noise(scenario))),
+        f.position_noise(),
+        f.angle_noise(),
         dt=control_period,
     )
     targets = plan_targets(
@@ -132,16 +108,6 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         scenario.rates.control_hz,
         sensors,
         stop_on_divergence=f.on_divergence == "stop",
-    )
-
-
-def _angle_noise(scenario: Scenario) -> tuple[float, float, float, float]:
-    f = scenario.fusion
-    return (
-        f.angle_model_increment_deg,
-        f.angle_model_disturbance_deg,
-        f.angle_model_deg,
-        f.angle_fbg_deg,
     )
 
 

@@ -11,9 +11,10 @@ from twin.controller.programme import (
     FieldSchedule,
     TrajectoryProgramme,
 )
+from twin.controller.stage import StageSchedule
 from twin.estimator.model import ModelEstimator
 from twin.field import FieldSource
-from twin.loop import SimLoop
+from twin.loop import Controller, SimLoop
 from twin.model.mjcf import mount_rotation
 from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.checks import check_feasible, check_path_in_workspace
@@ -31,7 +32,10 @@ def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         tip = model.solve(uniform_field(np.zeros(3))).magnet_positions[0]
         check_feasible(scenario, controller, tip)
     estimator = ModelEstimator(model, parts.field_map)
-    return SimLoop(parts.plant, estimator, controller, scenario.rates.control_hz)
+    steering: Controller = controller
+    if scenario.stage is not None and scenario.stage.schedule:
+        steering = StageSchedule(controller, scenario.stage.rows())
+    return SimLoop(parts.plant, estimator, steering, scenario.rates.control_hz)
 
 
 def programme(

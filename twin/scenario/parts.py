@@ -1,20 +1,27 @@
-"""What every scenario is built from: the design, the nominal chain the model and controller
-believe, and the plant — the truth, with the scenario's mismatch."""
+"""What every scenario is built from, in one pass: the design, the nominal chain the model and
+controller believe, and the plant — the truth, with the scenario's mismatch — stepping a scene
+composed of the tube, its mount and stage, and the phantoms."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from twin.design import Design, load_design
+from twin.errors import TwinError
 from twin.field import BiotSavartField, CoilSystem, FieldSource, load_calibration, load_coils
+from twin.model import names
 from twin.model.chain import Chain, build_chain
-from twin.model.mjcf import ModelOptions
-from twin.plant import Plant
+from twin.model.contact import WallContact
+from twin.model.mjcf import ModelOptions, tube_parts
+from twin.model.scene import ScenePart, compose
+from twin.phantoms import names as phantom_names
+from twin.plant import Plant, StageDrive
 from twin.quasistatic import QuasiStaticModel, uniform_field
-from twin.scenario.schema import Mismatch, Scenario
+from twin.scenario.schema import Scenario
 
 
 @dataclass(frozen=True)
@@ -38,29 +45,66 @@ def build_parts(scenario: Scenario) -> Parts:
     coils = load_coils()
     field_map = load_calibration()
     m = scenario.mismatch
-    chain = build_chain(mismatched(design, m), magnet_count=scenario.magnets)
+    chain = build_chain(m.plant_design(design), magnet_count=scenario.magnets)
     rest = QuasiStaticModel(
         chain, scenario.fidelity, scenario.configuration, moment_scale=m.moment_scale
     ).solve(uniform_field(np.zeros(3)))
+    options = ModelOptions(
+        scenario.fidelity,
+        scenario.configuration,
+        stage=scenario.stage is not None,
+        base_tilt=math.radians(m.base_tilt_deg),
+    )
+    phantoms = [section.part() for section in scenario.phantom]
+    parts: list[ScenePart] = [*tube_parts(chain, options), *phantoms]
+    if phantoms:
+        parts.append(WallContact())
+    model = compose(f"{design.name}_{scenario.fidelity}", parts).compile()
+    stage = scenario.stage.drive() if scenario.stage is not None else StageDrive()
+    for section, part in zip(scenario.phantom, phantoms, strict=True):
+        check_in_workspace(section.label, part.world(np.concatenate(part.phantom.hulls)), coils)
+    bodies = {
+        phantom_names.body(part.phantom.name): section.label
+        for section, part in zip(scenario.phantom, phantoms, strict=True)
+    }
+    check_clear_at_rest(model, rest.q, stage.start, bodies)
     plant = Plant(
+        model,
         chain,
-        design.name,
-        ModelOptions(
-            scenario.fidelity, scenario.configuration, base_tilt=math.radians(m.base_tilt_deg)
-        ),
         field_map if m.plant_field == "fitted" else BiotSavartField(coils),
         moment_scale=m.moment_scale,
-        initial_qpos=rest.q,
+        rest_shape=rest.q,
+        stage=stage,
     )
     nominal = build_chain(design, magnet_count=scenario.magnets)
     return Parts(design, nominal, plant, field_map, coils)
 
 
-def mismatched(design: Design, m: Mismatch) -> Design:
-    """The plant's design: stiffness through E (Eq. 6 is linear in it), mass through density."""
-    return replace(
-        design,
-        E=design.E * m.stiffness_scale,
-        density=design.density * m.mass_scale,
-        magnets=replace(design.magnets, mass=design.magnets.mass * m.mass_scale),
-    )
+def check_in_workspace(label: str, points: np.ndarray, coils: CoilSystem) -> None:
+    outside = ~coils.contains(points)
+    if outside.any():
+        far = 1e3 * points[np.argmax(outside)]
+        raise TwinError(
+            f"phantom '{label}' reaches ({far[0]:.1f}, {far[1]:.1f}, {far[2]:.1f}) mm, outside "
+            f"the {coils.name} workspace — move it (phantom.position_mm or its placement)"
+        )
+
+
+def check_clear_at_rest(
+    model: mujoco.MjModel, rest_shape: np.ndarray, stage_start: float, bodies: dict[str, str]
+) -> None:
+    """Refuse a scene whose phantom (by body name -> label) the tube at rest already pierces."""
+    data = mujoco.MjData(model)
+    tube = [j for j in range(model.njnt) if model.joint(j).name != names.STAGE]
+    data.qpos[model.jnt_qposadr[tube]] = rest_shape
+    if len(tube) < model.njnt:
+        data.qpos[model.joint(names.STAGE).qposadr[0]] = stage_start
+    mujoco.mj_forward(model, data)
+    for contact in data.contact[: data.ncon]:
+        if contact.dist < 0:
+            touched = {model.body(model.geom_bodyid[g]).name for g in contact.geom}
+            label = next(bodies[b] for b in touched if b in bodies)
+            raise TwinError(
+                f"phantom '{label}' cuts into the tube at rest ({-1e3 * contact.dist:.2f} mm) "
+                "— move it away or retract the stage (stage.start_mm)"
+            )

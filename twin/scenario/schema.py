@@ -11,17 +11,29 @@ workspace) is checked when the scenario is built, before anything runs.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+from scipy.spatial.transform import Rotation
 
 from twin.controller.programme import Path as TipPath
 from twin.controller.programme import line_path, square_path
 from twin.datafile import load_data
+from twin.design import Design
+from twin.errors import TwinError
+from twin.estimator.fusion import Noise
+from twin.model.mjcf import STAGE_STROKE
+from twin.plant import StageDrive
+from twin.sensors import FbgConfig, VisionConfig
+
+if TYPE_CHECKING:
+    from twin.phantoms.part import PhantomPart
 
 MAX_DURATION_S = 24 * 3600.0
+STAGE_HALF_STROKE_MM = STAGE_STROKE / 2 * 1e3
 Positive = Annotated[float, Field(gt=0)]
 Scale = Annotated[float, Field(gt=0, le=10)]
 Rate = Annotated[float, Field(gt=0, le=10_000)]  # the physics rate bounds it on build
@@ -148,6 +160,22 @@ class Sensors(_Strict):
             raise ValueError("each dropout window [start, end] needs start < end")
         return self
 
+    def fbg_config(self, seed: int) -> FbgConfig:
+        return FbgConfig(
+            rate_hz=self.fbg_rate_hz,
+            noise=self.fbg_noise_pm * 1e-12,
+            twist_offset=math.radians(self.fbg_twist_deg),
+            twist_rate=math.radians(self.fbg_twist_rate_deg_per_mm) * 1e3,
+            curvature_transfer=self.fbg_curvature_transfer,
+            temperature_drift=self.temperature_drift_K_per_s,
+            seed=seed,
+        )
+
+    def vision_config(self, seed: int) -> VisionConfig:
+        return VisionConfig(
+            rate_hz=self.vision_rate_hz, noise=self.vision_noise_mm * 1e-3, seed=seed
+        )
+
 
 class Fusion(_Strict):
     """Standard deviations of the Kalman estimators (see twin/estimator/fusion.py); the
@@ -162,6 +190,22 @@ class Fusion(_Strict):
     angle_model_deg: Annotated[float, Field(gt=0, le=90)] = 0.1
     angle_fbg_deg: Annotated[float, Field(gt=0, le=90)] = 3.0
     on_divergence: Literal["stop", "continue"] = "stop"
+
+    def position_noise(self) -> Noise:
+        return Noise(
+            self.position_model_increment_mm * 1e-3,
+            self.position_model_disturbance_mm * 1e-3,
+            self.position_model_mm * 1e-3,
+            self.position_fbg_mm * 1e-3,
+        )
+
+    def angle_noise(self) -> Noise:
+        return Noise(
+            math.radians(self.angle_model_increment_deg),
+            math.radians(self.angle_model_disturbance_deg),
+            math.radians(self.angle_model_deg),
+            math.radians(self.angle_fbg_deg),
+        )
 
 
 class Rates(_Strict):
@@ -179,6 +223,103 @@ class Mismatch(_Strict):
     plant_field: Literal["fitted", "truth"] = "fitted"  # truth: Biot–Savart in the plant
     measurement_noise_mm: Annotated[float, Field(ge=0, le=10)] = 0.0
     seed: Annotated[int, Field(ge=0, lt=2**32)] = 0
+
+    def plant_design(self, design: Design) -> Design:
+        """The plant's design: stiffness through E (Eq. 6 is linear in it), mass through
+        density."""
+        return replace(
+            design,
+            E=design.E * self.stiffness_scale,
+            density=design.density * self.mass_scale,
+            magnets=replace(design.magnets, mass=design.magnets.mass * self.mass_scale),
+        )
+
+
+class StageSection(_Strict):
+    """The linear insertion stage at the tube's base (paper Fig. 9): a slide along the tube
+    axis with 100 mm of stroke, position 0 the tube's nominal base, + inserting."""
+
+    start_mm: Annotated[float, Field(ge=-STAGE_HALF_STROKE_MM, le=STAGE_HALF_STROKE_MM)] = 0.0
+    max_speed_mm_per_s: Annotated[float, Field(gt=0, le=100)] = 10.0
+    # open loop: [t_s, position_mm] rows, linearly interpolated, held after the last
+    schedule: Annotated[
+        list[
+            Annotated[
+                list[Annotated[float, Field(ge=-MAX_DURATION_S, le=MAX_DURATION_S)]],
+                Field(min_length=2, max_length=2),
+            ]
+        ],
+        Field(max_length=100_000),
+    ] = []
+
+    @model_validator(mode="after")
+    def _schedule_on_the_stroke(self) -> StageSection:
+        times = [t for t, _ in self.schedule]
+        if times != sorted(times) or (times and times[0] < 0):
+            raise ValueError("schedule times must start at ≥ 0 and increase")
+        for _, position in self.schedule:
+            if abs(position) > STAGE_HALF_STROKE_MM:
+                raise ValueError(
+                    f"schedule position {position:g} mm is off the stage's ±"
+                    f"{STAGE_HALF_STROKE_MM:g} mm stroke"
+                )
+        return self
+
+    def drive(self) -> StageDrive:
+        return StageDrive(max_speed=self.max_speed_mm_per_s * 1e-3, start=self.start_mm * 1e-3)
+
+    def rows(self) -> np.ndarray:
+        """(n, 2) in SI: seconds, metres."""
+        return np.array(self.schedule, dtype=float).reshape(-1, 2) * [1.0, 1e-3]
+
+
+class PhantomSection(_Strict):
+    """A phantom in the scene: a shipped one by name or a folder by path (`twin phantom
+    import`), at one of its recorded placements or at a pose in PaCMag's frame."""
+
+    name: Annotated[str, Field(min_length=1, max_length=100)] | None = None
+    path: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
+    placement: Annotated[str, Field(min_length=1, max_length=100)] | None = None
+    position_mm: Annotated[list[Length_mm], Field(min_length=3, max_length=3)] | None = None
+    # extrinsic rotations about PaCMag's x, then y, then z
+    orientation_deg: Annotated[
+        list[Annotated[float, Field(ge=-360, le=360)]], Field(min_length=3, max_length=3)
+    ] = [0.0, 0.0, 0.0]
+
+    @model_validator(mode="after")
+    def _one_source_one_pose(self) -> PhantomSection:
+        if (self.name is None) == (self.path is None):
+            raise ValueError("give exactly one of name (a shipped phantom) or path (a folder)")
+        if (self.placement is None) == (self.position_mm is None):
+            raise ValueError("give exactly one of placement or position_mm (+ orientation_deg)")
+        return self
+
+    @property
+    def label(self) -> str:
+        return self.name or str(self.path)
+
+    def part(self) -> PhantomPart:
+        from twin.phantoms.library import load_phantom
+        from twin.phantoms.part import PhantomPart, placed
+
+        phantom = load_phantom(self.name or Path(str(self.path)))
+        if self.placement is not None:
+            if self.placement not in phantom.placements:
+                known = ", ".join(sorted(phantom.placements)) or "none"
+                raise TwinError(
+                    f"phantom '{self.label}' has no placement '{self.placement}' (it has: {known})"
+                )
+            return placed(phantom, self.placement)
+        assert self.position_mm is not None
+        rotation = Rotation.from_euler("xyz", self.orientation_deg, degrees=True).as_matrix()
+        return PhantomPart(phantom, np.array(self.position_mm) * 1e-3, rotation)
+
+
+class Contact(_Strict):
+    """Limits on the tube's contact with phantom walls, reported in every run with a phantom."""
+
+    force_limit_N: Annotated[float, Field(gt=0, le=100)] = 0.5
+    penetration_limit_mm: Annotated[float, Field(gt=0, le=10)] = 0.5
 
 
 class Tolerances(_Strict):
@@ -214,6 +355,9 @@ class Scenario(_Strict):
     mismatch: Mismatch = Mismatch()
     sensors: Sensors = Sensors()
     fusion: Fusion = Fusion()
+    stage: StageSection | None = None
+    phantom: Annotated[list[PhantomSection], Field(max_length=10)] = []
+    contact: Contact = Contact()
     tolerances: Tolerances = Tolerances()
     outputs: Outputs = Outputs()
     # the paper's figures, for reports
@@ -234,6 +378,8 @@ class Scenario(_Strict):
                 f"duration_s ({self.duration_s:g}) is shorter than one control period "
                 f"(1 / rates.control_hz = {1 / self.rates.control_hz:g} s)"
             )
+        if "contact" in self.model_fields_set and not self.phantom:
+            raise ValueError("[contact] limits the walls of a phantom — add a [[phantom]]")
         settle = getattr(self.control, "settle_s", 0.0)
         if self.duration_s <= settle:
             raise ValueError(
