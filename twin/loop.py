@@ -140,6 +140,16 @@ class Sample:
     command: Command
 
 
+@dataclass(frozen=True)
+class Walls:
+    """What the scene's walls are made of, and how deep into them the tube may go: a wall
+    force or a penetration means little without the representation it came from."""
+
+    representation: str = ""  # e.g. "artery: ring_hulls"; empty without phantoms
+    depth_limit: float = math.inf  # m
+    force_limit: float = math.inf  # N
+
+
 @dataclass
 class Health:
     """Numerical trouble is counted, never silent."""
@@ -158,6 +168,8 @@ class Health:
     wall_seconds: float = 0.0
     sim_seconds: float = 0.0
     rates: dict[str, float] = field(default_factory=dict)  # effective, Hz, by stage
+    worst_wall_depth: float = 0.0  # m, deepest tube-wall penetration on any physics step
+    walls: Walls = field(default_factory=lambda: Walls())
 
     def problems(self) -> list[str]:
         """Why the run is not to be trusted, one phrase each; empty when it is healthy."""
@@ -169,6 +181,11 @@ class Health:
         found += [f"MuJoCo warned {n}× '{name}'" for name, n in self.mujoco_warnings.items()]
         if self.past_stop_ticks:
             found.append(f"flexures past their stops on {self.past_stop_ticks} ticks")
+        if self.worst_wall_depth > self.walls.depth_limit:
+            found.append(
+                f"the tube went {1e3 * self.worst_wall_depth:.2f} mm into a wall (limit "
+                f"{1e3 * self.walls.depth_limit:g} mm): the colliders leak at this speed"
+            )
         return found
 
     def as_dict(self) -> dict[str, object]:
@@ -190,6 +207,7 @@ class Health:
             "worst_stop_ratio": self.worst_stop_ratio,
             "real_time_factor": self.sim_seconds / self.wall_seconds if self.wall_seconds else 0.0,
             "rates_hz": dict(self.rates),
+            "max_penetration_mm": 1e3 * self.worst_wall_depth,
         }
 
 
@@ -209,6 +227,7 @@ class SimLoop:
         sensors: tuple[Sensor, ...] = (),
         stop_on_divergence: bool = True,
         keep_samples: int | None = None,
+        walls: Walls | None = None,
     ) -> None:
         self.plant = plant
         self.estimator = estimator
@@ -216,6 +235,7 @@ class SimLoop:
         self.sensors = sensors
         self.stop_on_divergence = stop_on_divergence
         self.keep_samples = keep_samples
+        self.walls = walls or Walls()
         self._control_steps = period_steps(control_hz, plant.timestep, "the control rate")
         self._sensor_steps = {
             s.name: period_steps(s.rate_hz, plant.timestep, f"the {s.name} rate") for s in sensors
@@ -251,7 +271,7 @@ class SimLoop:
         self.samples: MutableSequence[Sample] = (
             [] if self.keep_samples is None else deque(maxlen=self.keep_samples)
         )
-        self.health = Health(rates=self.rates)
+        self.health = Health(rates=self.rates, walls=self.walls)
 
     def run(self, duration: float, on_sample: Callable[[Sample], None] | None = None) -> bool:
         """Advance by `duration` seconds of simulated time; False if the plant blew up."""
@@ -269,6 +289,7 @@ class SimLoop:
             self.health.wall_seconds += time.perf_counter() - start
             self.health.sim_seconds = self.time
             self.health.mujoco_warnings = self.plant.warnings()
+            self.health.worst_wall_depth = self.plant.worst_wall_depth
 
     def _tick(self) -> Sample | None:
         sample = None

@@ -108,6 +108,7 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         scenario.rates.control_hz,
         sensors,
         stop_on_divergence=f.on_divergence == "stop",
+        walls=parts.walls,
     )
 
 

@@ -103,6 +103,8 @@ def compute_metrics(
         tip, shape = errors(kept, scenario)
     summary = health.as_dict()
     extra = closed_loop_metrics(kept, scenario) if kept and kept[0].command.target else {}
+    if health.walls.representation:
+        extra["wall_contact"] = wall_contact_metrics(samples, health)
     return extra | {
         "scenario": scenario.name,
         "samples": len(kept),
@@ -113,6 +115,24 @@ def compute_metrics(
         "shape_error_mm": {"mean": float(shape.mean() * MM), "std": float(shape.std() * MM)},
         "real_time_factor": summary["real_time_factor"],
         "health": summary,
+    }
+
+
+def wall_contact_metrics(samples: Sequence[Sample], health: Health) -> dict[str, Any]:
+    """The walls' net force on the tube at each control tick and the deepest penetration on
+    any physics step, with the collider representation they came from."""
+    walls = health.walls
+    force = np.array([s.truth.wall_force for s in samples] or [0.0])
+    return {
+        "representation": walls.representation,
+        "force_N": {
+            "max": float(force.max()),
+            "mean": float(force.mean()),
+            "above_limit_fraction": float((force > walls.force_limit).mean()),
+        },
+        "force_limit_N": walls.force_limit,
+        "max_penetration_mm": health.worst_wall_depth * MM,
+        "penetration_limit_mm": walls.depth_limit * MM,
     }
 
 

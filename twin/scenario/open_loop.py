@@ -35,7 +35,13 @@ def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     steering: Controller = controller
     if scenario.stage is not None and scenario.stage.schedule:
         steering = StageSchedule(controller, scenario.stage.rows())
-    return SimLoop(parts.plant, estimator, steering, scenario.rates.control_hz)
+    return SimLoop(
+        parts.plant,
+        estimator,
+        steering,
+        scenario.rates.control_hz,
+        walls=parts.walls,
+    )
 
 
 def programme(

@@ -31,6 +31,8 @@ COLUMNS = [
     "shape_error_mm",
     "stop_ratio",
     "saturated",
+    "stage_mm",
+    "wall_force_N",
 ]
 
 
@@ -55,6 +57,8 @@ def write_timeseries(path: Path, samples: Sequence[Sample], scenario: Scenario) 
                 f"{dd * MM:.6g}",
                 f"{s.truth.stop_ratio:.5f}",
                 int(s.command.saturated),
+                f"{s.truth.stage_position * MM:.6g}",
+                f"{s.truth.wall_force:.6g}",
             ]
         )
     path.write_text(buffer.getvalue())
@@ -136,6 +140,16 @@ def write_report(
         )
     if "tracking_error_mm" in metrics:
         lines += ["", *_closed_loop_rows(metrics, scenario.paper)]
+    if "wall_contact" in metrics:
+        wall = metrics["wall_contact"]
+        force = wall["force_N"]
+        lines += [
+            "",
+            f"Wall contact ({wall['representation']}): force max {force['max']:.3f} N, mean "
+            f"{force['mean']:.3f} N, above {wall['force_limit_N']:g} N on "
+            f"{100 * force['above_limit_fraction']:.1f} % of ticks; deepest penetration "
+            f"{wall['max_penetration_mm']:.3f} mm (limit {wall['penetration_limit_mm']:g} mm).",
+        ]
     lines += [
         "",
         f"Real-time factor {metrics['real_time_factor']:.1f}. Health: "

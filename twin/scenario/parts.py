@@ -13,6 +13,7 @@ import numpy as np
 from twin.design import Design, load_design
 from twin.errors import TwinError
 from twin.field import BiotSavartField, CoilSystem, FieldSource, load_calibration, load_coils
+from twin.loop import Walls
 from twin.model import names
 from twin.model.chain import Chain, build_chain
 from twin.model.contact import WallContact
@@ -33,6 +34,7 @@ class Parts:
     plant: Plant  # the truth, with the scenario's mismatch
     field_map: FieldSource  # the fitted map the controller and model use
     coils: CoilSystem
+    walls: Walls  # the phantoms' collider representation and the contact limits
 
     @property
     def limits(self) -> np.ndarray:
@@ -77,7 +79,15 @@ def build_parts(scenario: Scenario) -> Parts:
         stage=stage,
     )
     nominal = build_chain(design, magnet_count=scenario.magnets)
-    return Parts(design, nominal, plant, field_map, coils)
+    walls = Walls(
+        "; ".join(
+            f"{section.label}: {part.phantom.metadata['collider']['representation']}"
+            for section, part in zip(scenario.phantom, phantoms, strict=True)
+        ),
+        depth_limit=scenario.contact.penetration_limit_mm * 1e-3,
+        force_limit=scenario.contact.force_limit_N,
+    )
+    return Parts(design, nominal, plant, field_map, coils, walls)
 
 
 def check_in_workspace(label: str, points: np.ndarray, coils: CoilSystem) -> None:

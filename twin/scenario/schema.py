@@ -341,7 +341,22 @@ CLOSED_LOOP_ONLY = {"sensors", "fusion"}
 CLOSED_LOOP_TOLERANCES = {"tracking_error_mm", "tracking_error_deg"}
 
 
+# Rig configurations a scenario can name instead of spelling them out.
+RIGS: dict[str, dict[str, object]] = {
+    # the paper's feasibility study (IV-C, Fig. 9): long + short tubes joined (100 mm), two
+    # ring magnets, horizontal in PaCMag, pushed by a linear stage
+    "feasibility": {
+        "manipulator": "combined",
+        "magnets": 2,
+        "configuration": "horizontal",
+        "stage": {},
+    },
+}
+
+
 class Scenario(_Strict):
+    # a shipped rig configuration: it fills in the keys it names (see RIGS)
+    rig: Literal["feasibility"] | None = None
     # one plain path component: it names the scenario's output folder
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=100)]
     description: Annotated[str, Field(max_length=2000)] = ""
@@ -364,6 +379,27 @@ class Scenario(_Strict):
     paper: Annotated[dict[str, Annotated[float, Field(ge=-1e6, le=1e6)]], Field(max_length=100)] = (
         Field(default_factory=dict)
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_in_the_rig(cls, data: object) -> object:
+        if not isinstance(data, dict) or not isinstance(data.get("rig"), str):
+            return data
+        rig = RIGS.get(data["rig"])
+        if rig is None:
+            return data  # the field's own validation names the valid rigs
+        filled = dict(data)
+        for key, value in rig.items():
+            if isinstance(value, dict):
+                given = filled.get(key, {})
+                filled[key] = {**value, **given} if isinstance(given, dict) else given
+            elif key in filled and filled[key] != value:
+                raise ValueError(
+                    f"rig '{data['rig']}' sets {key} = {value!r} — remove {key} from the file"
+                )
+            else:
+                filled[key] = value
+        return filled
 
     @model_validator(mode="after")
     def _sections_fit_the_kind(self) -> Scenario:
