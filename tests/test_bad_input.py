@@ -129,9 +129,13 @@ def test_a_bad_scenario_is_refused_in_one_line(
     ],
 )
 def test_usage_errors_are_one_line_naming_the_argument(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], pattern: str
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    args: list[str],
+    pattern: str,
 ) -> None:
-    os.chdir(tmp_path)
+    monkeypatch.chdir(tmp_path)
     shipped = snapshot(CALIBRATION)
     refused(capsys, args, pattern)
     assert snapshot(tmp_path) == {}

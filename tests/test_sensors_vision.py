@@ -10,7 +10,7 @@ import pytest
 from twin.design.tube import load_design
 from twin.model.chain import build_chain
 from twin.model.mjcf import mount_position, mount_rotation
-from twin.sensors import StereoVision, VisionConfig
+from twin.sensors import VISION, StereoVision, VisionConfig
 from twin.sensors.vision import fit_centreline
 
 CHAIN = build_chain(load_design("long"))
@@ -58,4 +58,4 @@ def test_noise_is_seeded_isotropic_and_of_the_configured_size():
 
 def test_is_a_loop_sensor():
     vision = StereoVision(CHAIN, VisionConfig(rate_hz=25.0))
-    assert (vision.name, vision.rate_hz) == ("vision", 25.0)
+    assert (vision.channel, vision.rate_hz) == (VISION, 25.0)

@@ -3,6 +3,7 @@ server-side API (a browser's change of a widget runs the same callbacks)."""
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import signal
@@ -14,14 +15,18 @@ import time
 import tracemalloc
 import urllib.request
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 import viser.transforms as vtf
 
+from twin.model import names
 from twin.model.assets import SHIPPED_DESIGNS
 from twin.model.mjcf import CONFIGURATIONS, mount_position, mount_rotation
 from twin.paths import SCENARIOS
+from twin.phantoms import names as phantom_names
 from twin.scenario.build import build_loop
 from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import load_scenario
@@ -32,6 +37,34 @@ from twin.viewer.scene import TRACE_POINTS
 from twin.viewer.session import FREE_STEERING, FREE_WINDOW_S, shipped_scenarios
 
 TWIN = [sys.executable, "-m", "twin.cli"]
+# The combined tube on the stage, pushed into the artery phantom.
+ARTERY_PUSH = """name = "artery_push"
+description = "combined tube on the stage pushed into the horizontal artery"
+manipulator = "combined"
+fidelity = "planar"
+configuration = "horizontal"
+magnets = 2
+duration_s = 8
+
+[control]
+kind = "field"
+points = [[0, 30, 0, 0], [8, 30, 0, 0]]
+
+[stage]
+start_mm = -31.28
+max_speed_mm_per_s = 10
+schedule = [[0, -31.28], [1, -31.28], [8, 30]]
+
+[[phantom]]
+name = "artery"
+placement = "horizontal"
+"""
+
+
+def artery_push(folder: Path) -> Session:
+    path = folder / "artery_push.toml"
+    path.write_text(ARTERY_PUSH)
+    return from_scenario(load_scenario(path))
 
 
 def free_port() -> int:
@@ -102,6 +135,46 @@ def test_scene_is_built_for_each_manipulator(start: Callable[..., Viewer]) -> No
         start, end = scene.get_handle_by_name("/tube/field").points[0]
         np.testing.assert_allclose(start, viewer.snapshot.truth.tip_position, atol=1e-6)
         assert np.linalg.norm(end - start) == pytest.approx(20e-3, rel=0.05)  # 1 mm/mT, 20 mT
+
+
+def test_the_scene_draws_the_compiled_models_geoms_and_a_phantom_among_them(
+    start: Callable[..., Viewer], tmp_path: Path
+) -> None:
+    viewer = start(artery_push(tmp_path), running=False)
+    wait_until(lambda: drawn(viewer), what="the scene drawn")
+    scene, drawing = viewer.server.scene, viewer.scene.model
+    plant = viewer.session.loop.plant
+    model, data = plant.model, plant.data
+
+    def node(geom: str):  # the scene node that draws `geom`, None for one not drawn
+        name = drawing.node_name(geom)
+        return None if name is None else scene.get_handle_by_name(name)
+
+    # The phantom's visual mesh, whole, where the model puts its body.
+    visual = node(phantom_names.visual_geom("artery"))
+    assert visual is not None and visual.visible
+    glb = trimesh.load(io.BytesIO(visual.glb_data), file_type="glb", force="mesh")
+    mesh = model.mesh(phantom_names.visual_mesh("artery")).id
+    assert len(glb.faces) == model.mesh_facenum[mesh]
+    body = model.body(phantom_names.body("artery")).id
+    np.testing.assert_allclose(visual.position, data.xpos[body], atol=1e-9)
+    np.testing.assert_allclose(visual.wxyz, data.xquat[body], atol=1e-9)
+    # Its collision hulls (group 3) are there, hidden until asked for.
+    hulls = node(phantom_names.hull_geom("artery", 0))
+    assert hulls is not None and not hulls.visible
+    viewer.controls.colliders.value = True  # runs the checkbox's callback, as a browser's does
+    assert hulls.visible
+    viewer.controls.colliders.value = False
+    assert not hulls.visible
+    assert node(names.HOLDER).visible  # the mount, drawn from the model as well
+    # The tube is the twin's own batch (its colours show the stops), not drawn twice.
+    assert node(names.link(0)) is None and node(names.magnet(0)) is None
+    assert drawing.moving == []  # all else is welded to the world: nothing posed per frame
+
+    viewer.load(free_steering("long", "vertical"), running=False)  # no phantom in this scene
+    wait_until(lambda: drawn(viewer), what="the free tube drawn")
+    assert scene.get_handle_by_name(f"/fixed_bodies/{phantom_names.body('artery')}") is None
+    assert viewer.scene.model.node_name(names.HOLDER) is not None
 
 
 def test_trajectory_scenario_draws_its_desired_path(start: Callable[..., Viewer]) -> None:

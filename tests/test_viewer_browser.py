@@ -15,7 +15,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 from playwright.sync_api import Page, sync_playwright
-from test_viewer_app import drawn, free_port, wait_until
+from test_viewer_app import artery_push, drawn, free_port, wait_until
 
 from twin.paths import REPO
 from twin.viewer import Viewer, free_steering
@@ -32,7 +32,8 @@ FLAGS = [
     "--no-first-run",
     "--disable-quic",
 ]
-SCREENSHOT = REPO / "test-artifacts" / "viewer.png"
+SCREENSHOT = REPO / "test-artifacts" / "viewer.png"  # the artery phantom scenario
+STEERING_SCREENSHOT = REPO / "test-artifacts" / "viewer_free_steering.png"
 VIEWPORT = {"width": 1280, "height": 800}
 PANEL_LEFT = 940  # px: the GUI panel's left edge at this viewport; the 3D canvas lies left
 
@@ -55,7 +56,22 @@ def row(page: Page, label: str):
     return page.locator(f"div:has(> div > p > label:text-is('{label}'))")
 
 
-def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer) -> None:
+def canvas(page: Page, path: Path) -> np.ndarray:
+    """A screenshot kept at `path`, cut to the 3D canvas: (h, w, 3) uint8."""
+    path.parent.mkdir(exist_ok=True)
+    page.screenshot(path=path)
+    return iio.imread(path)[:, :PANEL_LEFT, :3]
+
+
+def phantom_pixels(image: np.ndarray) -> int:
+    """Pixels of the phantom's flesh colour (rgba 0.85 0.45 0.42 in the model), lit or
+    shaded: red well above green and blue, green and blue alike; apart from the magnets'
+    dark red and the coils' thin rings, which are few."""
+    r, g, b = (image[..., k].astype(int) for k in range(3))
+    return int(np.count_nonzero((r > 120) & (r - g > 40) & (abs(g - b) < 25) & (g > 50)))
+
+
+def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path: Path) -> None:
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS)
         try:
@@ -86,11 +102,18 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer) -> None:
             wait_until(lambda: viewer.snapshot.truth.tip_position[0] > 5e-3, what="tip to +x")
 
             time.sleep(1.5)  # a trace behind the tip, then the picture
-            SCREENSHOT.parent.mkdir(exist_ok=True)
-            page.screenshot(path=SCREENSHOT)
-            canvas = iio.imread(SCREENSHOT)[:, :PANEL_LEFT, :3]
-            colours = np.unique(canvas.reshape(-1, 3), axis=0)
+            free = canvas(page, STEERING_SCREENSHOT)
+            colours = np.unique(free.reshape(-1, 3), axis=0)
             assert len(colours) > 200, "the 3D canvas looks blank"
+
+            # A phantom scenario: the phantom is the compiled model's own geoms, drawn.
+            viewer.load(artery_push(tmp_path), running=True)
+            wait_until(lambda: drawn(viewer), what="the artery scene drawn")
+            time.sleep(3.0)  # the browser has taken the phantom's mesh; the stage pushes
+            shown = canvas(page, SCREENSHOT)
+            # Measured: ~5400 more than the free-steering picture, whose coils' rings and
+            # stop colours hold ~23000 such pixels.
+            assert phantom_pixels(shown) - phantom_pixels(free) > 2000, "no phantom to be seen"
 
             # Another manipulator from its dropdown: the loop and the scene are rebuilt.
             row(page, "manipulator").locator("input[role='combobox']").click()

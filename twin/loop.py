@@ -11,15 +11,19 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, MutableSequence
-from dataclasses import dataclass, field
-from typing import Protocol
+from collections.abc import Callable, Iterator, Mapping, MutableSequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Generic, Protocol, TypeVar, cast
 
+import mujoco
 import numpy as np
 
 from twin.errors import TwinError
 from twin.plant import Plant, PlantState
 from twin.plant.plant import ON_STOP, PAST_STOP
+
+R = TypeVar("R")
+R_co = TypeVar("R_co", covariant=True)
 
 
 def period_steps(rate_hz: float, timestep: float, what: str) -> int:
@@ -80,12 +84,53 @@ class Command:
     stage_target: float | None = None  # m, where the insertion stage should go (None: stay)
 
 
-class Sensor(Protocol):
-    """A measurement of the plant's truth, taken every period of its rate."""
+@dataclass(frozen=True)
+class Channel(Generic[R_co]):
+    """The typed key of one sensor's samples: `readings.latest(FBG)` is an `FbgMeasurement`
+    (or None), with no string keys or isinstance checks in the stages that read it.
+
+    A channel that is not `recorded` (camera images: 120 kB a frame) reaches the estimator,
+    the controller and `run`'s `on_sample` at its tick, but is left out of `loop.samples`."""
+
+    name: str
+    recorded: bool = True
+
+
+class Readings(Mapping[str, object]):
+    """Each sensor's latest sample at one tick, by channel; a sample is None while the
+    sensor has dropped out. Immutable: a recorded tick keeps what it saw."""
+
+    __slots__ = ("_values",)
+
+    def __init__(self, values: Mapping[str, object] | None = None) -> None:
+        self._values = dict(values or {})
+
+    def latest(self, channel: Channel[R]) -> R | None:
+        # The channel's type is the sensor's reading type: the loop stores each sensor's
+        # measure() under its own channel, so the cast states what was stored.
+        return cast("R | None", self._values.get(channel.name))
+
+    def __getitem__(self, name: str) -> object:
+        return self._values[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def without(self, names: frozenset[str]) -> Readings:
+        return Readings({k: v for k, v in self._values.items() if k not in names})
+
+
+class Sensor(Protocol[R_co]):
+    """A measurement of the plant, taken every period of its rate (mjlab's Sensor[T]):
+    configured when built, it may add elements to the scene (cameras, lights) before the
+    scene compiles, is initialised on the compiled model, and returns typed readings."""
 
     @property
-    def name(self) -> str:
-        """The key of its samples in `Sample.measurements`."""
+    def channel(self) -> Channel[R_co]:
+        """The key of its readings (`Readings.latest`)."""
         ...
 
     @property
@@ -93,13 +138,32 @@ class Sensor(Protocol):
         """The rate it asks for; the loop runs it at the nearest whole number of steps."""
         ...
 
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        """Add what it needs to the scene before it compiles (most sensors need nothing)."""
+        ...
+
+    def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Bind to the compiled scene the plant steps (a renderer, element ids)."""
+        ...
+
     def reset(self) -> None:
         """Forget everything of the last run (noise streams restart from their seeds)."""
         ...
 
-    def measure(self, truth: PlantState) -> object:
-        """A sample of the plant's state now; None when the sensor dropped out."""
+    def measure(self, truth: PlantState) -> R_co | None:
+        """A sample of the plant now (the model's data is at the same instant); None when
+        the sensor dropped out."""
         ...
+
+
+class ReadsTheStateOnly:
+    """For sensors that read `PlantState` alone: nothing to add to the scene or bind to."""
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        pass
+
+    def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        pass
 
 
 class Estimator(Protocol):
@@ -109,9 +173,7 @@ class Estimator(Protocol):
         """Forget the last run: filters back to their initial beliefs."""
         ...
 
-    def update(
-        self, time: float, measurements: Mapping[str, object], currents: np.ndarray
-    ) -> Estimate:
+    def update(self, time: float, readings: Readings, currents: np.ndarray) -> Estimate:
         """The estimate at `time` (s) from each sensor's latest sample (by sensor name) and
         the coil currents (3,) A now flowing. A non-finite estimate counts as divergence."""
         ...
@@ -135,7 +197,7 @@ class Sample:
     the command that followed."""
 
     truth: PlantState
-    measurements: Mapping[str, object]
+    readings: Readings
     estimate: Estimate
     command: Command
 
@@ -224,7 +286,7 @@ class SimLoop:
         estimator: Estimator,
         controller: Controller,
         control_hz: float,
-        sensors: tuple[Sensor, ...] = (),
+        sensors: tuple[Sensor[Any], ...] = (),
         stop_on_divergence: bool = True,
         keep_samples: int | None = None,
         walls: Walls | None = None,
@@ -238,8 +300,13 @@ class SimLoop:
         self.walls = walls or Walls()
         self._control_steps = period_steps(control_hz, plant.timestep, "the control rate")
         self._sensor_steps = {
-            s.name: period_steps(s.rate_hz, plant.timestep, f"the {s.name} rate") for s in sensors
+            s.channel.name: period_steps(s.rate_hz, plant.timestep, f"the {s.channel.name} rate")
+            for s in sensors
         }
+        for sensor in sensors:
+            sensor.initialize(plant.model, plant.data)
+        self._unrecorded = frozenset(s.channel.name for s in sensors if not s.channel.recorded)
+        self._watchers: dict[str, list[Callable[[Any], None]]] = {}
         self.reset()
 
     @property
@@ -251,6 +318,11 @@ class SimLoop:
             "control": 1.0 / (self._control_steps * dt),
             **{name: 1.0 / (steps * dt) for name, steps in self._sensor_steps.items()},
         }
+
+    def watch(self, channel: Channel[R], callback: Callable[[R], None]) -> None:
+        """Call `callback` with every new reading of `channel` (e.g. each camera frame, to
+        stream it to a video), at the sensor's own rate."""
+        self._watchers.setdefault(channel.name, []).append(callback)
 
     @property
     def control_period(self) -> float:
@@ -267,7 +339,7 @@ class SimLoop:
         for sensor in self.sensors:
             sensor.reset()
         self._step = 0
-        self._measurements: dict[str, object] = {}
+        self._readings: dict[str, object] = {}
         self.samples: MutableSequence[Sample] = (
             [] if self.keep_samples is None else deque(maxlen=self.keep_samples)
         )
@@ -293,19 +365,24 @@ class SimLoop:
 
     def _tick(self) -> Sample | None:
         sample = None
-        due = [s for s in self.sensors if self._step % self._sensor_steps[s.name] == 0]
-        if due:
-            truth = self.plant.state()
+        due = [s for s in self.sensors if self._step % self._sensor_steps[s.channel.name] == 0]
+        control = self._step % self._control_steps == 0
+        # One read of the plant per tick, shared by the sensors due and the control tick.
+        truth = self.plant.state() if due or control else None
+        if truth is not None:
             for sensor in due:
-                self._measurements[sensor.name] = sensor.measure(truth)
-        if self._step % self._control_steps == 0:
-            sample = self._control()
+                reading = sensor.measure(truth)
+                self._readings[sensor.channel.name] = reading
+                for watcher in self._watchers.get(sensor.channel.name, ()):
+                    if reading is not None:
+                        watcher(reading)
+            if control:
+                sample = self._control(truth)
         self.plant.step()
         self._step += 1
         return sample
 
-    def _control(self) -> Sample | None:
-        truth = self.plant.state()
+    def _control(self, truth: PlantState) -> Sample | None:
         if not self.plant.is_finite():
             self.health.non_finite = True
             self.health.stopped = "the plant's state became non-finite"
@@ -315,15 +392,19 @@ class SimLoop:
                 f"MuJoCo reset the state (bad acceleration) before t = {self.time:.3f} s"
             )
             return None
-        estimate = self.estimator.update(truth.time, self._measurements, truth.currents)
+        readings = Readings(self._readings)
+        estimate = self.estimator.update(truth.time, readings, truth.currents)
         if not estimate.finite:
             return self._diverged(truth)
         command = self.controller.update(truth.time, estimate)
         self.plant.set_currents(command.currents)
         if command.stage_target is not None:
             self.plant.set_stage_target(command.stage_target)
-        sample = Sample(truth, dict(self._measurements), estimate, command)
-        self.samples.append(sample)
+        sample = Sample(truth, readings, estimate, command)
+        if self._unrecorded:
+            self.samples.append(replace(sample, readings=readings.without(self._unrecorded)))
+        else:
+            self.samples.append(sample)
         self._count(sample)
         return sample
 

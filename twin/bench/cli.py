@@ -43,3 +43,9 @@ def viewer(as_json: JsonFlag = False) -> None:
 def loop(as_json: JsonFlag = False) -> None:
     """Closed-loop real-time factor at 6.5 and 100 Hz; one fusion and one control update."""
     _run("loop", as_json)
+
+
+@app.command()
+def phantom(as_json: JsonFlag = False) -> None:
+    """Combined tube inserted through the artery at top stage speed: RTF, contacts, depth."""
+    _run("phantom", as_json)

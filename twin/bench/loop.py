@@ -21,6 +21,7 @@ no instrumentation; they cost a few hundred ns per call, which lands in `record_
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -120,12 +121,12 @@ def run(as_json: bool) -> None:
         loop.run(SIMULATED)
         wall = time.perf_counter() - start
         last = loop.samples[-1]
-        state, measurements = loop.plant.state(), last.measurements
+        state, measurements = loop.plant.state(), last.readings
         fusion_us = us_per_call(
-            lambda lp=loop, m=measurements, s=state: lp.estimator.update(s.time, m, s.currents)
+            functools.partial(loop.estimator.update, state.time, measurements, state.currents)
         )
         control_us = us_per_call(
-            lambda lp=loop, e=last.estimate, t=state.time: lp.controller.update(t, e)
+            functools.partial(loop.controller.update, state.time, last.estimate)
         )
         bare = ceiling(loop)
         stages = breakdown(loop, SIMULATED)

@@ -97,7 +97,7 @@ def draw_cost(viewer: Viewer) -> float:
     states = itertools.cycle([s.truth for s in snap.samples[-2:]])
     trace = np.array([s.truth.tip_position for s in snap.samples[-TRACE_POINTS:]])
     drawn = overlays(snap.estimate, trace)
-    return us_per_call(lambda: viewer.scene.draw(next(states), drawn))
+    return us_per_call(lambda: viewer.scene.draw(next(states), snap.bodies, drawn))
 
 
 def run(as_json: bool) -> None:

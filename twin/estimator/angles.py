@@ -22,10 +22,17 @@ def tip_axis(angles: np.ndarray, base_rotation: np.ndarray) -> np.ndarray:
 
 def rotation_towards(axis: np.ndarray) -> np.ndarray:
     """The smallest rotation that takes world x onto `axis` (the roll it leaves is zero)."""
-    x = np.array([1.0, 0.0, 0.0])
-    v = np.cross(x, axis)
-    c = float(x @ axis)
-    if c < -1 + 1e-12:
+    # Rodrigues' formula I + [v]× + [v]×²/(1 + c) with v = x × axis = (0, −a₂, a₁) and
+    # c = x·axis = a₀, written out: numpy's cross, matmul and dot on 3-vectors cost ~30 µs.
+    a0, a1, a2 = (float(a) for a in axis)
+    if a0 < -1 + 1e-12:
         return np.diag([-1.0, -1.0, 1.0])
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)  # Rodrigues' formula
+    v1, v2 = -a2, a1
+    f = 1 + a0
+    return np.array(
+        [
+            [1.0 + (-(v2 * v2) - v1 * v1) / f, -v2, v1],
+            [v2, 1.0 + (-(v2 * v2)) / f, (v2 * v1) / f],
+            [-v1, (v1 * v2) / f, 1.0 + (-(v1 * v1)) / f],
+        ]
+    )

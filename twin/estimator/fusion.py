@@ -11,22 +11,25 @@ so the model drives the prediction with its increments (it is smooth but biased)
 FBG anchors the absolute value (unbiased after calibration, but noisy). The covariances:
 Q = diag(q_v I, q_d I)·Δt: q_v is the variance rate (per second) of the model's increment
 error and q_d the random-walk rate of its disturbance, so the filter's behaviour does not
-change with the control rate; R = diag(r_model I, r_fbg I). Eqs. 24-27 are
-filterpy's predict/update. A dropped FBG sample updates with the model rows alone.
+change with the control rate; R = diag(r_model I, r_fbg I). Eqs. 24-27 are filterpy's
+predict/update, written out (`_observe_kernel`) on arrays made once: filterpy's own copies,
+checks and deepcopy cost ~50 µs a tick for two 4–6-state filters, the arithmetic ~1 µs
+(tests/test_estimator_fusion.py keeps filterpy as the reference, equal to 1e-12). A dropped
+FBG sample updates with the model rows alone.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from twin.estimator.angles import rotation_towards, tip_angles, tip_axis
 from twin.estimator.model import ModelEstimator
-from twin.loop import Estimate
-from twin.sensors import FbgMeasurement, ShapeReconstruction
+from twin.loop import Estimate, Readings
+from twin.sensors import FBG, FbgMeasurement, ShapeReconstruction
 from twin.sensors.reconstruction import interpolation_weights
 
 
@@ -40,6 +43,19 @@ class Noise:
     fbg: float  # sqrt(r_fbg)
 
 
+class KalmanArrays:
+    """The filter's state and model, as filterpy's `KalmanFilter` names them; updated in
+    place, so what a caller holds (or sets, e.g. `P[:] = inf`) is what the next step sees."""
+
+    def __init__(self, n: int, Q: np.ndarray) -> None:
+        eye, zero = np.eye(n), np.zeros((n, n))
+        self.x = np.zeros(2 * n)
+        self.P = np.eye(2 * n)
+        self.F = np.eye(2 * n)  # A_d = I (the kernel relies on it)
+        self.B = np.vstack([eye, zero])  # B_d = [I; 0] (the kernel relies on it)
+        self.Q = Q
+
+
 class DisturbanceObserver:
     """One Kalman estimator of an n-vector from model and FBG measurements (Appendix B)."""
 
@@ -49,38 +65,152 @@ class DisturbanceObserver:
         eye, zero = np.eye(n), np.zeros((n, n))
         self._C = np.block([[eye, eye], [eye, zero]])  # Eq. 25's C_d
         self._R = np.diag([noise.model**2] * n + [noise.fbg**2] * n)
-        self.filter = KalmanFilter(dim_x=2 * n, dim_z=2 * n, dim_u=n)
-        self.filter.F = np.eye(2 * n)
-        self.filter.B = np.vstack([eye, zero])
+        self._C_model = np.ascontiguousarray(self._C[:n])  # the rows of a dropped FBG tick
+        self._R_model = np.ascontiguousarray(self._R[:n, :n])
         rates = [noise.model_increment**2] * n + [noise.model_disturbance**2] * n
-        self.filter.Q = np.diag(rates) * dt
-        self._last_model: np.ndarray | None = None
+        self.filter = KalmanArrays(n, np.diag(rates) * dt)
+        self._start_P = np.diag([noise.fbg**2] * n + [noise.fbg**2] * n)
+        self._z = np.empty(2 * n)
+        self._last_model = np.empty(n)
+        self._started = False
 
     def reset(self) -> None:
-        self._last_model = None
+        self._started = False
 
     def update(self, model: np.ndarray, fbg: np.ndarray | None) -> np.ndarray:
         """The fused estimate after one model value and, if not dropped, one FBG value."""
-        with np.errstate(invalid="ignore", over="ignore"):  # divergence is checked below
-            return self._update(model, fbg)
-
-    def _update(self, model: np.ndarray, fbg: np.ndarray | None) -> np.ndarray:
         f, n = self.filter, self.n
-        if self._last_model is None:  # start on the FBG's word, the model's offset from it
+        predict = self._started
+        if not predict:  # start on the FBG's word, the model's offset from it
             start = fbg if fbg is not None else model
-            f.x = np.concatenate([start, model - start])
-            f.P = np.diag([self.noise.fbg**2] * n + [self.noise.fbg**2] * n)
-        else:
-            f.predict(u=model - self._last_model)  # Eqs. 23-24
-        self._last_model = model
+            f.x[:n] = start
+            f.x[n:] = model - start
+            f.P[:] = self._start_P
+            self._started = True
         if fbg is None:
-            f.update(model, R=self._R[:n, :n], H=self._C[:n])
+            z, H, R = model, self._C_model, self._R_model
         else:
-            f.update(np.concatenate([model, fbg]), R=self._R, H=self._C)  # Eqs. 25-27
-        f.P = (f.P + f.P.T) / 2  # keep P symmetric against round-off
-        if not np.isfinite(f.P).all():  # a diverged filter must not pass as an estimate
+            z, H, R = self._z, self._C, self._R
+            z[:n] = model
+            z[n:] = fbg
+        finite = _kernels().observe(
+            f.x, f.P, f.Q, np.asarray(model, dtype=float), self._last_model, z, H, R, predict
+        )  # Eqs. 23-27, and P made symmetric against round-off
+        if not finite:  # a diverged filter must not pass as an estimate
             return np.full(n, np.nan)
         return f.x[:n].copy()
+
+
+def _observe_kernel(
+    x: np.ndarray,
+    P: np.ndarray,
+    Q: np.ndarray,
+    model: np.ndarray,
+    last_model: np.ndarray,
+    z: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    predict: bool,
+) -> bool:
+    """One predict (if `predict`) with u = model − last_model, then one update with z, H, R,
+    in place on x, P; `last_model` becomes `model`. filterpy's equations in its order:
+        x ← F x + B u, P ← F P Fᵀ + Q        (F = I, B = [I; 0])
+        y = z − H x, S = H P Hᵀ + R, K = P Hᵀ S⁻¹, x ← x + K y,
+        P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ  (Joseph form), then P ← (P + Pᵀ)/2.
+    False (x, P left as they are) where P is not finite: the filter has diverged."""
+    dim, n, rows = x.shape[0], model.shape[0], z.shape[0]
+    if predict:
+        for i in range(n):
+            x[i] += model[i] - last_model[i]
+        for i in range(dim):
+            for j in range(dim):
+                P[i, j] += Q[i, j]
+    for i in range(n):
+        last_model[i] = model[i]
+    if not np.isfinite(P).all():
+        return False
+    y = np.empty(rows)
+    for a in range(rows):
+        s = 0.0
+        for j in range(dim):
+            s += H[a, j] * x[j]
+        y[a] = z[a] - s
+    PHT = np.empty((dim, rows))
+    for i in range(dim):
+        for a in range(rows):
+            s = 0.0
+            for j in range(dim):
+                s += P[i, j] * H[a, j]
+            PHT[i, a] = s
+    S = np.empty((rows, rows))
+    for a in range(rows):
+        for b in range(rows):
+            s = 0.0
+            for j in range(dim):
+                s += H[a, j] * PHT[j, b]
+            S[a, b] = s + R[a, b]
+    SI = np.linalg.inv(S)
+    K = np.empty((dim, rows))
+    for i in range(dim):
+        for b in range(rows):
+            s = 0.0
+            for a in range(rows):
+                s += PHT[i, a] * SI[a, b]
+            K[i, b] = s
+    for i in range(dim):
+        s = 0.0
+        for a in range(rows):
+            s += K[i, a] * y[a]
+        x[i] += s
+    IKH = np.empty((dim, dim))
+    for i in range(dim):
+        for j in range(dim):
+            s = 0.0
+            for a in range(rows):
+                s += K[i, a] * H[a, j]
+            IKH[i, j] = (1.0 if i == j else 0.0) - s
+    T = np.empty((dim, dim))  # (I − K H) P
+    for i in range(dim):
+        for j in range(dim):
+            s = 0.0
+            for k in range(dim):
+                s += IKH[i, k] * P[k, j]
+            T[i, j] = s
+    KR = np.empty((dim, rows))
+    for i in range(dim):
+        for b in range(rows):
+            s = 0.0
+            for a in range(rows):
+                s += K[i, a] * R[a, b]
+            KR[i, b] = s
+    new = np.empty((dim, dim))
+    for i in range(dim):
+        for j in range(dim):
+            s = 0.0
+            for k in range(dim):
+                s += T[i, k] * IKH[j, k]
+            t = 0.0
+            for a in range(rows):
+                t += KR[i, a] * K[j, a]
+            new[i, j] = s + t
+    for i in range(dim):
+        for j in range(dim):
+            P[i, j] = (new[i, j] + new[j, i]) / 2
+    return np.isfinite(P).all()
+
+
+class _Kernels:
+    def __init__(self, observe: Callable[..., bool]) -> None:
+        self.observe = observe
+
+
+@functools.cache
+def _kernels() -> _Kernels:
+    """Compiled on first use, not at import, as `twin.field.fitted._kernels` (importing numba
+    alone takes ~0.2 s); `cache=True` keeps the machine code in __pycache__."""
+    import numba
+
+    return _Kernels(numba.njit(cache=True)(_observe_kernel))
 
 
 class FusionEstimator:
@@ -109,11 +239,9 @@ class FusionEstimator:
         self.position.reset()
         self.angles.reset()
 
-    def update(
-        self, time: float, measurements: Mapping[str, object], currents: np.ndarray
-    ) -> Estimate:
+    def update(self, time: float, measurements: Readings, currents: np.ndarray) -> Estimate:
         model = self.model.update(time, measurements, currents)
-        fbg = self._fbg_estimate(time, measurements.get("fbg"))
+        fbg = self._fbg_estimate(time, measurements.latest(FBG))
         model_angles = tip_angles(model.tip_rotation, self.base_rotation)
         position = self.position.update(
             model.tip_position, None if fbg is None else fbg.tip_position

@@ -3,12 +3,10 @@ currents being applied, through the field map the controller also uses."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 
 from twin.field import FieldSource
-from twin.loop import Estimate
+from twin.loop import Estimate, Readings
 from twin.quasistatic import Equilibrium, QuasiStaticModel
 
 
@@ -24,9 +22,7 @@ class ModelEstimator:
         self.model.reset()
         self.last = None
 
-    def update(
-        self, time: float, measurements: Mapping[str, object], currents: np.ndarray
-    ) -> Estimate:
+    def update(self, time: float, measurements: Readings, currents: np.ndarray) -> Estimate:
         self.last = self.model.solve(lambda p: self.field_map.field_and_gradient(p, currents))
         return Estimate(
             time=time,

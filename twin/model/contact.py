@@ -42,3 +42,41 @@ _DATA = ["found", "force", "torque", "dist", "pos", "normal", "tangent", "linvel
 
 def _data_bits(fields: str) -> int:
     return sum(1 << _DATA.index(name) for name in fields.split())
+
+
+@dataclass(frozen=True)
+class ContactSettings:
+    """Contact settings of phantom scenes, on every geom that collides (the tube's and the
+    phantoms' colliders; only phantom scenes include this part).
+
+    Measured with `twin bench phantom` and tests/test_contacts.py (combined tube, stage at
+    100 mm/s, 5 ms step): MuJoCo's defaults let the tube sink 0.65-1.7 mm into the hulls
+    (about the stage's 0.5 mm per step times the 20 ms contact time constant); a 0.3 mm
+    margin with a 10 ms time constant keeps the vertical insertion at 0 mm penetration and
+    ~1.8 mm inside the lumen, at no measurable cost. `speculative` contacts are slower
+    (2-5x) and their contact `dist` is a time of impact, not a depth, so the wall-depth
+    sensor reads nonsense with them: off. `multiccd` stays on (MuJoCo 4's default)."""
+
+    margin: float = 0.3e-3
+    gap: float = 0.0
+    solref: tuple[float, float] = (0.01, 1.0)
+    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    friction: float = 0.3
+    multiccd: bool = True
+    speculative: bool = False
+    timestep: float | None = None
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        if self.timestep is not None:
+            spec.option.timestep = self.timestep
+        if not self.multiccd:
+            spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD
+        if self.speculative:
+            spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SPECULATIVE
+        for geom in spec.geoms:
+            if geom.contype or geom.conaffinity:
+                geom.margin = self.margin
+                geom.gap = self.gap
+                geom.solref = list(self.solref)
+                geom.solimp = list(self.solimp)
+                geom.friction = [self.friction, 0.005, 0.0001]

@@ -11,6 +11,7 @@ HOLDER = "holder"  # geom of the mount
 STAGE = "stage"  # body, slide joint and position actuator of the insertion stage
 TIP = "tip"  # site on the tube axis at its distal end
 TIP_CAMERA = "tip_camera"  # camera in the working channel, looking along the tube
+TIP_LIGHT = "tip_light"  # the endoscope's LED beside it
 WALL_FORCE = "wall_force"  # contact sensor: net force of the phantoms' walls on the tube
 WALL_DEPTH = "wall_depth"  # contact sensor: the deepest tube-wall contact
 

@@ -445,14 +445,14 @@ def _min_wall(g: Generated) -> float:
 
 def write_builtin(name: str, folder) -> Generated:
     """Generate `name` and write its folder (tools/generate_phantoms.py)."""
-    from twin.phantoms.library import write_phantom
+    from twin.phantoms.library import PLACED_CONFIGURATIONS, Placement, write_phantom
     from twin.phantoms.part import centred_placement
 
     reach = combined_reach()
     g = BUILTINS[name](reach)
     extent = float(g.mesh.bounds[1, 0] - g.entry_position[0])
-    placements = {
-        c: centred_placement(extent, g.entry_position, c) for c in ("vertical", "horizontal")
+    placements: dict[str, Placement] = {
+        c: centred_placement(extent, g.entry_position, c) for c in PLACED_CONFIGURATIONS
     }
     write_phantom(
         folder,

@@ -105,7 +105,7 @@ def wall_thickness(
     centres = mesh.triangles_center
     depth = lumen_depth(centres)
     on_lumen = np.abs(depth) < 5e-5
-    outer = mesh.submesh([np.flatnonzero(depth < -outer_depth)], append=True)
+    outer = _one(mesh.submesh([np.flatnonzero(depth < -outer_depth)], append=True))
     points, _ = trimesh.sample.sample_surface_even(
         mesh.submesh([np.flatnonzero(on_lumen)], append=True), samples, seed=seed
     )
@@ -124,8 +124,14 @@ def wall_coverage(
     `depth_into_wall` into the wall, that lie inside some hull. A gap is a leak."""
     centres = mesh.triangles_center
     on_lumen = np.flatnonzero(np.abs(lumen_depth(centres)) < 5e-5)
-    lumen_surface = mesh.submesh([on_lumen], append=True)
+    lumen_surface = _one(mesh.submesh([on_lumen], append=True))
     points, faces = trimesh.sample.sample_surface_even(lumen_surface, samples, seed=seed)
     # Face normals point out of the wall solid, i.e. into the lumen: step against them.
     probe = points - depth_into_wall * lumen_surface.face_normals[faces]
     return float(inside_any(hull_equations(hulls), probe).mean())
+
+
+def _one(submesh: trimesh.Trimesh | list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """`submesh(..., append=True)` returns one mesh (its type says it may return a list)."""
+    assert isinstance(submesh, trimesh.Trimesh)
+    return submesh

@@ -16,7 +16,7 @@ import typer
 
 from twin.errors import TwinError
 from twin.phantoms import checks, decompose
-from twin.phantoms.library import Placement, write_phantom
+from twin.phantoms.library import PLACED_CONFIGURATIONS, Placement, write_phantom
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
 
@@ -185,7 +185,7 @@ def import_mesh(
 
     placements: dict[str, Placement] = {
         c: centred_placement(extent, entry_position, c, entry_rotation)
-        for c in ("vertical", "horizontal")
+        for c in PLACED_CONFIGURATIONS
     }
     write_phantom(
         folder,

@@ -27,6 +27,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from twin import atomic
+from twin.phantoms.library import save_hulls
 
 SECTORS = 12
 CLIP_TOLERANCE = 2e-5  # m a piece may reach into a lumen before it is clipped
@@ -102,9 +103,10 @@ def clip_to_lumen(pieces: list[np.ndarray], depth: Depth) -> list[np.ndarray]:
     inside. Each clip keeps a piece convex (a hull cut by a half-space)."""
     kept = []
     for piece in pieces:
-        points = piece
-        volume0 = _volume(points)
+        points: np.ndarray | None = piece
+        volume0 = _volume(piece)
         for _ in range(CLIP_PASSES):
+            assert points is not None  # the loop breaks as soon as a clip empties it
             probe = _probe_points(points)
             d = depth(probe)
             worst = int(np.argmax(d))
@@ -118,6 +120,7 @@ def clip_to_lumen(pieces: list[np.ndarray], depth: Depth) -> list[np.ndarray]:
                 points = None
                 break
         else:
+            assert points is not None
             points = None if depth(_probe_points(points)).max() > CLIP_TOLERANCE else points
         if points is not None:
             kept.append(points)
@@ -223,7 +226,7 @@ def coacd_hulls(
     hulls = [np.asarray(vertices, dtype=float) for vertices, _ in parts]
     try:
         with atomic.directory(folder) as tmp:
-            np.savez(tmp / "hulls.npz", **{f"h{k:04d}": h for k, h in enumerate(hulls)})
+            save_hulls(tmp / "hulls.npz", hulls)
     except Exception:  # a cache that cannot be written only costs time
         pass
     return hulls, key, False

@@ -17,16 +17,20 @@ import tomllib
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
 
 from twin import atomic
 from twin.errors import TwinError
+from twin.model.mjcf import Configuration
 from twin.paths import ASSETS
 
 PHANTOMS = ASSETS / "phantoms"
 FORMAT = 1
+# the tube mounts a phantom records a placement for (Fig. 9 a-b)
+PLACED_CONFIGURATIONS: tuple[Configuration, ...] = ("vertical", "horizontal")
 mm = 1e-3
 
 
@@ -58,6 +62,12 @@ class Phantom:
 
     def branch_centreline(self, name: str) -> np.ndarray:
         return self.centreline[self.branch == self.branch_names.index(name)]
+
+
+def save_hulls(path: Path, hulls: list[np.ndarray]) -> None:
+    """One array per hull, named h0000, h0001, ... (np.savez's keywords)."""
+    arrays: dict[str, Any] = {f"h{k:04d}": h for k, h in enumerate(hulls)}
+    np.savez(path, **arrays)
 
 
 def geometry_hash(mesh: trimesh.Trimesh, hulls: list[np.ndarray]) -> str:
@@ -125,7 +135,7 @@ def write_phantom(
     checks: dict,
 ) -> Path:
     """Write the folder atomically: it appears whole or not at all."""
-    meta = {
+    meta: dict[str, Any] = {
         "name": name,
         "format": FORMAT,
         "visual_mesh": "visual.stl",
@@ -155,7 +165,7 @@ def write_phantom(
         scaled_mesh = mesh.copy()
         scaled_mesh.apply_scale(1 / mm)
         scaled_mesh.export(tmp / "visual.stl")
-        np.savez(tmp / "hulls.npz", **{f"h{k:04d}": h for k, h in enumerate(hulls)})
+        save_hulls(tmp / "hulls.npz", hulls)
         rows = np.column_stack([centreline / mm, radius / mm, branch])
         buffer = io.StringIO()
         np.savetxt(buffer, rows, fmt=["%.4f"] * 4 + ["%d"], delimiter=",")

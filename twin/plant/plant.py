@@ -3,7 +3,7 @@ the magnets' current poses and applied as a wrench (τ = μ × B, F = (μ·∇)B
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -41,6 +41,8 @@ class PlantState:
     stage_position: float = 0.0  # m along the tube axis (the paper's p); 0 without a stage
     wall_force: float = 0.0  # N, |net force| of the phantoms' walls on the tube
     wall_depth: float = 0.0  # m, the deepest tube-wall penetration now (0: none)
+    # the scene's joint positions the other fields were computed from (to re-render them)
+    qpos: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,7 @@ class Plant:
         self._tube_qpos = model.jnt_qposadr[tube]
         self._wall_force, self._wall_depth = _sensor_slices(model)
         self.worst_wall_depth = 0.0  # m, deepest penetration on any physics step since reset
+        self._kinematic_qpos = self.data.qpos.copy()
         self._field_at_tip = np.zeros(3)
         # Start from rest: a tube released straight would fall onto its stops and bounce.
         self._rest_shape = model.qpos0[self._tube_qpos] if rest_shape is None else rest_shape
@@ -129,6 +132,9 @@ class Plant:
             self.data.ctrl[self._stage_ctrl] = setpoint + min(
                 max(self.stage_target - setpoint, -reach), reach
             )
+        # mj_step2 integrates qpos; the kinematics in data (xpos, sites, cameras) stay those
+        # of the qpos before it: that is the qpos a state read now describes.
+        self._kinematic_qpos[:] = self.data.qpos
         mujoco.mj_step2(self.model, self.data)
         if self._wall_depth is not None:  # the contact sensors are evaluated in mj_step2
             depth = -float(self.data.sensordata[self._wall_depth][0])
@@ -153,6 +159,7 @@ class Plant:
         for i in range(len(WARNINGS)):
             self.data.warning[i].number = 0
         mujoco.mj_forward(self.model, self.data)
+        self._kinematic_qpos[:] = self.data.qpos
         self.worst_wall_depth = 0.0
 
     def state(self) -> PlantState:
@@ -170,6 +177,7 @@ class Plant:
             link_positions=self.data.xpos[self._links].copy(),
             link_rotations=self.data.xmat[self._links].reshape(-1, 3, 3).copy(),
             link_quaternions=self.data.xquat[self._links].copy(),
+            qpos=self._kinematic_qpos.copy(),
             stage_position=(
                 float(self.data.qpos[self._stage_qpos]) if self._stage_qpos is not None else 0.0
             ),

@@ -21,13 +21,13 @@ from twin.scenario.checks import check_closed_loop_fields, check_path_in_workspa
 from twin.scenario.parts import Parts
 from twin.scenario.schema import ClosedLoop, Scenario
 from twin.sensors import (
+    FBG,
+    VISION,
     Calibration,
-    FbgMeasurement,
     FbgSensor,
     Fibre,
     ShapeReconstruction,
     StereoVision,
-    VisionShape,
     calibrate,
 )
 from twin.sensors.dropout import Dropout
@@ -100,7 +100,7 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         limits=parts.limits,
     )
     windows = [(start, end) for start, end in s.fbg_dropouts_s]
-    sensors = (Dropout(fbg, windows) if windows else fbg, vision)
+    sensors = (Dropout(fbg, windows) if windows else fbg, vision, *parts.cameras)
     return SimLoop(
         parts.plant,
         estimator,
@@ -145,8 +145,8 @@ def calibrate_fibre(
     ]
     pairs = []
     for s in settled:
-        fbg_sample, vision_sample = s.measurements["fbg"], s.measurements["vision"]
+        fbg_sample, vision_sample = s.readings.latest(FBG), s.readings.latest(VISION)
         # Neither sensor drops samples during calibration: both are there at every tick.
-        assert isinstance(fbg_sample, FbgMeasurement) and isinstance(vision_sample, VisionShape)
+        assert fbg_sample is not None and vision_sample is not None
         pairs.append((fbg_sample, vision_sample))
     return calibrate(reconstruction, pairs)

@@ -16,7 +16,7 @@ from twin.estimator.angles import tip_angles
 from twin.loop import Estimate, Health, Sample
 from twin.model.mjcf import mount_rotation
 from twin.scenario.schema import Scenario
-from twin.sensors.vision import VisionShape
+from twin.sensors.vision import VISION
 
 MM = 1e3
 
@@ -46,10 +46,9 @@ def closed_loop_metrics(samples: Sequence[Sample], scenario: Scenario) -> dict[s
     assert len(aims) == len(samples), "every closed-loop command carries its target"
     wanted = np.array([t.position for t in aims])
     fused = np.array([s.estimate.tip_position for s in samples])
-    seen = [s.measurements.get("vision") for s in samples]
-    seen_ok = [isinstance(v, VisionShape) for v in seen]
-    vision = np.array([v.tip_position for v in seen if isinstance(v, VisionShape)])
-    wanted_seen = wanted[seen_ok]
+    seen = [s.readings.latest(VISION) for s in samples]
+    vision = np.array([v.tip_position for v in seen if v is not None])
+    wanted_seen = wanted[[v is not None for v in seen]]
     angle_wanted = np.array([t.angles for t in aims])
     angle_fused = np.array([tip_angles(s.estimate.tip_rotation, rotation) for s in samples])
     angle_truth = np.array([tip_angles(s.truth.tip_rotation, rotation) for s in samples])

@@ -40,6 +40,7 @@ def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         estimator,
         steering,
         scenario.rates.control_hz,
+        parts.cameras,
         walls=parts.walls,
     )
 

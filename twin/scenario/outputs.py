@@ -162,6 +162,13 @@ def write_report(
         lines += ["![tip](tip.png)", "", "![shape](shape.png)", ""]
         if "tracking_error_mm" in metrics:
             lines += ["![closed loop](closed_loop.png)", "", "![tip paths](tip_paths.png)", ""]
+    if scenario.tip_camera is not None:
+        lines += [
+            "Tip camera ([video](tip_camera.mp4)):",
+            "",
+            "![tip camera](tip_camera_strip.png)",
+            "",
+        ]
     path.write_text("\n".join(lines))
 
 

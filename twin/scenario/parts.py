@@ -13,16 +13,17 @@ import numpy as np
 from twin.design import Design, load_design
 from twin.errors import TwinError
 from twin.field import BiotSavartField, CoilSystem, FieldSource, load_calibration, load_coils
-from twin.loop import Walls
+from twin.loop import Walls, period_steps
 from twin.model import names
 from twin.model.chain import Chain, build_chain
-from twin.model.contact import WallContact
+from twin.model.contact import ContactSettings, WallContact
 from twin.model.mjcf import ModelOptions, tube_parts
 from twin.model.scene import ScenePart, compose
 from twin.phantoms import names as phantom_names
 from twin.plant import Plant, StageDrive
 from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.schema import Scenario
+from twin.sensors.camera import TipCamera
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,7 @@ class Parts:
     field_map: FieldSource  # the fitted map the controller and model use
     coils: CoilSystem
     walls: Walls  # the phantoms' collider representation and the contact limits
+    cameras: tuple[TipCamera, ...]  # rendering sensors, already in the scene
 
     @property
     def limits(self) -> np.ndarray:
@@ -58,9 +60,12 @@ def build_parts(scenario: Scenario) -> Parts:
         base_tilt=math.radians(m.base_tilt_deg),
     )
     phantoms = [section.part() for section in scenario.phantom]
-    parts: list[ScenePart] = [*tube_parts(chain, options), *phantoms]
+    cameras = () if scenario.tip_camera is None else (scenario.tip_camera.sensor(),)
+    for camera in cameras:
+        period_steps(camera.rate_hz, options.timestep, "tip_camera.rate_hz")
+    parts: list[ScenePart] = [*tube_parts(chain, options), *phantoms, *cameras]
     if phantoms:
-        parts.append(WallContact())
+        parts += [ContactSettings(), WallContact()]
     model = compose(f"{design.name}_{scenario.fidelity}", parts).compile()
     stage = scenario.stage.drive() if scenario.stage is not None else StageDrive()
     for section, part in zip(scenario.phantom, phantoms, strict=True):
@@ -87,7 +92,7 @@ def build_parts(scenario: Scenario) -> Parts:
         depth_limit=scenario.contact.penetration_limit_mm * 1e-3,
         force_limit=scenario.contact.force_limit_N,
     )
-    return Parts(design, nominal, plant, field_map, coils, walls)
+    return Parts(design, nominal, plant, field_map, coils, walls, cameras)
 
 
 def check_in_workspace(label: str, points: np.ndarray, coils: CoilSystem) -> None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,8 +13,14 @@ import typer
 
 from twin import atomic
 from twin.errors import TwinError
-from twin.loop import SimLoop
+from twin.loop import Sample, SimLoop
 from twin.scenario.build import build_loop
+from twin.scenario.camera_outputs import (
+    VideoRecorder,
+    default_instants,
+    strip_frames,
+    strip_png,
+)
 from twin.scenario.metrics import compute_metrics, tolerance_failures
 from twin.scenario.outputs import (
     plot_closed_loop,
@@ -24,6 +32,7 @@ from twin.scenario.outputs import (
     write_timeseries,
 )
 from twin.scenario.schema import Scenario, load_scenario
+from twin.sensors.camera import TIP_CAMERA
 
 
 @dataclass
@@ -52,13 +61,23 @@ def prepare(path: Path) -> Prepared:
 
 def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
     s = p.scenario
-    with atomic.directory(out / s.name) as folder:
+    with atomic.directory(out / s.name) as folder, contextlib.ExitStack() as stack:
+        observers: list[Callable[[Sample], None]] = []
+        if s.tip_camera is not None and s.tip_camera.video:
+            fps = p.loop.rates["tip_camera"]
+            video = stack.enter_context(VideoRecorder(folder / "tip_camera.mp4", fps))
+            p.loop.watch(TIP_CAMERA, video)
         if progress:
             ticks = math.ceil(s.duration_s / p.loop.control_period)
-            with typer.progressbar(length=ticks, label=s.name, file=None) as bar:
-                p.loop.run(s.duration_s, on_sample=lambda _: bar.update(1))
-        else:
-            p.loop.run(s.duration_s)
+            bar = stack.enter_context(typer.progressbar(length=ticks, label=s.name, file=None))
+            observers.append(lambda _: bar.update(1))
+
+        def observe(sample: Sample) -> None:
+            for see in observers:
+                see(sample)
+
+        p.loop.run(s.duration_s, on_sample=observe)
+        stack.close()  # the video is complete before anything reads the folder
         metrics = compute_metrics(p.loop.samples, p.loop.health, s)
         failures = tolerance_failures(metrics, s)
         metrics["tolerance_failures"] = failures
@@ -70,5 +89,9 @@ def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
             if "tracking_error_mm" in metrics:
                 plot_closed_loop(folder / "closed_loop.png", p.loop.samples, s)
                 plot_tip_paths(folder / "tip_paths.png", p.loop.samples, s)
+        if s.tip_camera is not None and p.loop.samples:
+            instants = default_instants(s.tip_camera, s.duration_s)
+            frames = strip_frames(s.tip_camera, p.loop.plant.model, p.loop.samples, instants)
+            (folder / "tip_camera_strip.png").write_bytes(strip_png(frames))
         write_report(folder / "report.md", metrics, s, failures)
     return Result(s, metrics, failures, out / s.name)

@@ -28,6 +28,7 @@ from twin.estimator.fusion import Noise
 from twin.model.mjcf import STAGE_STROKE
 from twin.plant import StageDrive
 from twin.sensors import FbgConfig, VisionConfig
+from twin.sensors.camera import TipCamera, TipCameraConfig
 
 if TYPE_CHECKING:
     from twin.phantoms.part import PhantomPart
@@ -315,6 +316,20 @@ class PhantomSection(_Strict):
         return PhantomPart(phantom, np.array(self.position_mm) * 1e-3, rotation)
 
 
+class TipCameraSection(_Strict):
+    """The tip camera (paper IV-C, Fig. 9): rendered at its rate; a headless run writes its
+    video and a strip of frames at chosen instants into the report."""
+
+    width: Annotated[int, Field(ge=16, le=1920, multiple_of=2)] = 200  # pixels (even: H.264)
+    height: Annotated[int, Field(ge=16, le=1080, multiple_of=2)] = 200
+    rate_hz: Rate = 30.0
+    strip_at_s: Annotated[list[Seconds], Field(max_length=12)] = []  # default: 6, evenly
+    video: bool = True  # tip_camera.mp4
+
+    def sensor(self) -> TipCamera:
+        return TipCamera(TipCameraConfig(self.width, self.height, self.rate_hz))
+
+
 class Contact(_Strict):
     """Limits on the tube's contact with phantom walls, reported in every run with a phantom."""
 
@@ -373,6 +388,7 @@ class Scenario(_Strict):
     stage: StageSection | None = None
     phantom: Annotated[list[PhantomSection], Field(max_length=10)] = []
     contact: Contact = Contact()
+    tip_camera: TipCameraSection | None = None
     tolerances: Tolerances = Tolerances()
     outputs: Outputs = Outputs()
     # the paper's figures, for reports
@@ -422,6 +438,13 @@ class Scenario(_Strict):
                 f"duration_s ({self.duration_s:g}) must be longer than control.settle_s "
                 f"({settle:g}): nothing after the settling hold would be measured"
             )
+        if self.tip_camera is not None:
+            for instant in self.tip_camera.strip_at_s:
+                if instant > self.duration_s:
+                    raise ValueError(
+                        f"tip_camera.strip_at_s: {instant:g} s is after the run "
+                        f"({self.duration_s:g} s)"
+                    )
         for start, end in self.sensors.fbg_dropouts_s:
             if end > self.duration_s:
                 raise ValueError(

@@ -2,21 +2,33 @@
 
 from __future__ import annotations
 
-from twin.loop import Sensor
+from typing import Generic
+
+import mujoco
+
+from twin.loop import R, Sensor
 from twin.plant import PlantState
 
 
-class Dropout:
-    def __init__(self, sensor: Sensor, windows: list[tuple[float, float]]) -> None:
+class Dropout(Generic[R]):
+    """`sensor`, silent (None) while the time is in one of `windows` [start, end) s."""
+
+    def __init__(self, sensor: Sensor[R], windows: list[tuple[float, float]]) -> None:
         self.sensor = sensor
-        self.name = sensor.name
+        self.channel = sensor.channel
         self.rate_hz = sensor.rate_hz
         self.windows = windows
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        self.sensor.edit_spec(spec)
+
+    def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.sensor.initialize(model, data)
 
     def reset(self) -> None:
         self.sensor.reset()
 
-    def measure(self, truth: PlantState) -> object:
+    def measure(self, truth: PlantState) -> R | None:
         if any(start <= truth.time < end for start, end in self.windows):
             return None
         return self.sensor.measure(truth)

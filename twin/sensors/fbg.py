@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from twin.errors import TwinError
-from twin.sensors.centreline import LinkFrames, gauge_curvatures
+from twin.loop import Channel, ReadsTheStateOnly
+from twin.sensors.centreline import LinkFrames, gauge_curvatures_on, gauge_links
 
 if TYPE_CHECKING:
     from twin.design.tube import Design
@@ -98,11 +99,14 @@ def bragg_wavelengths(fibre: Fibre, strains: np.ndarray, temperature_change: flo
     return np.asarray(fibre.bragg_wavelengths)[:, None] * (1 + relative)
 
 
-class FbgSensor:
+FBG: Channel[FbgMeasurement] = Channel("fbg")
+
+
+class FbgSensor(ReadsTheStateOnly):
     """The `Sensor` of the loop: wavelengths of every grating, sampled at `rate_hz`."""
 
     def __init__(self, chain: Chain, fibre: Fibre, config: FbgConfig = FbgConfig()) -> None:
-        self.name = "fbg"
+        self.channel = FBG
         self.rate_hz = config.rate_hz
         self.fibre = fibre
         self.config = config
@@ -112,6 +116,8 @@ class FbgSensor:
         # sits, so the gauge sees both bending planes; it stands for the grating length.
         self.gauge = 2 * chain.pitch
         self._offsets = fibre.core_offsets(self.twist())  # fixed by the config: made once
+        self._gauges = gauge_links(self._link_starts, self._stations, self.gauge)
+        self._bragg = np.asarray(fibre.bragg_wavelengths)[:, None]
         if np.any(self._stations - self.gauge / 2 < 0) or np.any(
             self._stations + self.gauge / 2 > chain.length
         ):
@@ -133,10 +139,15 @@ class FbgSensor:
         """(K, C) noisy wavelengths for the tube's curvature vectors (K, 2) at the stations."""
         followed = self.config.curvature_transfer * np.asarray(curvatures)
         # core_strains, with the cores' offsets made once
-        strains = self.config.axial_strain - np.einsum("kcj,kj->kc", self._offsets, followed)
-        clean = bragg_wavelengths(self.fibre, strains, self.config.temperature_drift * time)
+        offsets = self._offsets  # (K, C, 2): the einsum "kcj,kj->kc", written out
+        bent = offsets[:, :, 0] * followed[:, None, 0] + offsets[:, :, 1] * followed[:, None, 1]
+        strains = self.config.axial_strain - bent
+        # bragg_wavelengths, with the Bragg wavelengths made an array once
+        fibre, temperature = self.fibre, self.config.temperature_drift * time
+        relative = (1 - fibre.photoelastic) * strains + fibre.thermal_sensitivity * temperature
+        clean = self._bragg * (1 + relative)
         return clean + self._rng.normal(0.0, self.config.noise, clean.shape)
 
     def measure(self, truth: LinkFrames) -> FbgMeasurement:
-        curvatures = gauge_curvatures(truth, self._link_starts, self._stations, self.gauge)
+        curvatures = gauge_curvatures_on(truth.link_rotations, self._gauges)
         return FbgMeasurement(truth.time, self.wavelengths(curvatures, truth.time))

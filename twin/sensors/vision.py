@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from twin.sensors.centreline import LinkFrames, frames_at
+from twin.loop import Channel, ReadsTheStateOnly
+from twin.sensors.centreline import LinkFrames, arc_links, centreline_on
 
 if TYPE_CHECKING:
     from twin.model.chain import Chain
@@ -58,16 +59,23 @@ def _powers(u: np.ndarray) -> np.ndarray:
     return u[:, None] ** np.arange(POLYNOMIAL_ORDER + 1)
 
 
-class StereoVision:
+VISION: Channel[VisionShape] = Channel("vision")
+
+
+class StereoVision(ReadsTheStateOnly):
     """The `Sensor` of the loop: a fitted centreline at the camera rate."""
 
     def __init__(self, chain: Chain, config: VisionConfig = VisionConfig()) -> None:
-        self.name = "vision"
+        self.channel = VISION
         self.rate_hz = config.rate_hz
         self.config = config
         self._length = chain.length
         self._link_starts = chain.link_starts
         self._arcs = np.linspace(0.0, chain.length, config.points)
+        self._arcs.flags.writeable = False  # shared by every frame
+        self._where = arc_links(self._link_starts, self._arcs)
+        # fit_centreline's least squares on arcs that never change, as one matrix
+        self._fit = np.linalg.pinv(_powers(self._arcs / self._length))
         self.reset()
 
     def reset(self) -> None:
@@ -75,7 +83,7 @@ class StereoVision:
         self._rng = np.random.default_rng(self.config.seed)
 
     def measure(self, truth: LinkFrames) -> VisionShape:
-        centreline, _ = frames_at(truth, self._link_starts, self._arcs)
+        centreline = centreline_on(truth, self._where)
         points = centreline + self._rng.normal(0.0, self.config.noise, centreline.shape)
-        coefficients = fit_centreline(self._arcs, points, self._length)
+        coefficients = self._fit @ points
         return VisionShape(truth.time, self._length, self._arcs, points, coefficients)

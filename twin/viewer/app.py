@@ -48,6 +48,7 @@ from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import Scenario, load_scenario
 from twin.viewer.affinity import threads_on_one_cpu
 from twin.viewer.controls import Controls
+from twin.viewer.model import BodyPoses
 from twin.viewer.scene import TRACE_POINTS, Overlays, Scene
 from twin.viewer.session import (
     FREE_CONFIGURATION,
@@ -73,6 +74,10 @@ class Snapshot:
     generation: int  # bumps with every loaded session: the scene rebuilds the tube
     session: Session
     truth: PlantState
+    # Every body's pose, copied from the plant's data on the sim thread: the scene poses the
+    # model's moving bodies from it, never from the data the sim steps. A scrubbed snapshot
+    # shows the recorded tube (`truth`) and keeps these live ones: a sample records the tube.
+    bodies: BodyPoses
     estimate: Estimate | None  # the loop's at the last control tick (closed loop: fused)
     command: Command | None
     # The run's record; this view covers samples[:count]. A scenario's is the loop's own
@@ -196,6 +201,10 @@ class Viewer:
 
     def set_speed(self, speed: float | None) -> None:
         self._call(lambda: self._set_speed(speed))
+
+    def show_colliders(self, shown: bool) -> None:
+        """Show or hide the model's collision-only geoms (the phantoms' hulls)."""
+        self._call(lambda: self.scene.show_colliders(shown))
 
     def set_field(self, field: np.ndarray) -> None:
         """The wanted field (T) in free steering; the loop picks it up at its next tick."""
@@ -369,6 +378,7 @@ class Viewer:
             generation=self._generation,
             session=self._session,
             truth=loop.plant.state(),
+            bodies=BodyPoses.of(loop.plant.data),
             estimate=last.estimate if last else None,
             command=last.command if last else None,
             samples=samples,
@@ -408,6 +418,7 @@ class Viewer:
             chain = s.loop.plant.chain
             self.scene.show_tube(
                 snap.generation,
+                s.loop.plant.model,
                 chain,
                 s.design.magnets.outer_radius,
                 mount_position(chain, s.scenario.configuration),
@@ -427,7 +438,7 @@ class Viewer:
                 tips = [s.truth.tip_position for s in recorded] or [snap.truth.tip_position]
                 self._overlays = overlays(snap.estimate, np.array(tips))
                 self._overlaid, self._traced = snap.estimate, (snap.samples, snap.count)
-        self.scene.draw(snap.truth, self._overlays)
+        self.scene.draw(snap.truth, snap.bodies, self._overlays)
 
 
 def overlays(estimate: Estimate | None, trace: np.ndarray) -> Overlays:

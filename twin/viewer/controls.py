@@ -52,6 +52,8 @@ LEGEND = "\n\n".join(
         "**black line**: the FBG fibre's shape · **yellow line**: the fused shape (closed"
         " loop); each hides inside the tube where it agrees with it to ~1 mm",
         "**magenta**: the tip's trace · **orange**: the desired path · **cyan**: B at the tip",
+        "**the rest** (mount, stage, phantoms) is the compiled model's own geoms; a phantom's"
+        " collision hulls show with *show colliders*",
     ]
 )
 
@@ -101,6 +103,7 @@ class Controls:
                 "speed", tuple(SPEEDS), initial_value=_speed_label(viewer.speed)
             )
             self.sample = gui.add_slider("recorded sample", min=0, max=1, step=1, initial_value=0)
+            self.colliders = gui.add_checkbox("show colliders", initial_value=False)
         with gui.add_folder("Field at the tip"):
             self.tilt = gui.add_slider(
                 "tilt off base axis (deg)", min=0.0, max=180.0, step=0.5, initial_value=0.0
@@ -189,6 +192,10 @@ class Controls:
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 viewer.scrub(int(self.sample.value))
+
+        @self.colliders.on_update
+        def _(_: viser.GuiEvent) -> None:
+            viewer.show_colliders(self.colliders.value)
 
         @self.tilt.on_update
         @self.azimuth.on_update

@@ -1,21 +1,26 @@
-"""The 3D scene: the coil system and its workspace (drawn once), and the tube, its magnets,
-the model's ghost, the tip's trace and the field at the tip (posed every frame).
+"""The 3D scene: the coil system and its workspace (drawn once), the compiled model's own
+geoms (the mount, the stage, phantoms: `ModelDrawing`), and over them the tube and its
+magnets, coloured by how near each flexure is to its stop, the model's ghost, the fibre's and
+the fused shapes, the tip's trace and the field at the tip (posed every frame).
 
-It knows nothing of the loop: `show_tube` takes the geometry of one session and `draw` one
-state, so any plant state (live or recorded) can be shown.
+It knows nothing of the loop: `show_tube` takes the model and geometry of one session and
+`draw` one state, so any plant state (live or recorded) can be shown.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 import viser
 
 from twin.field import CoilSystem
+from twin.model import names
 from twin.model.chain import Chain
 from twin.plant import PlantState
 from twin.viewer import geometry as g
+from twin.viewer.model import BodyPoses, ModelDrawing
 
 # Looking at a point right of the centre puts the workspace left of the GUI panel.
 CAMERA_POSITION = (0.1, -0.105, 0.045)
@@ -115,17 +120,31 @@ class Scene:
         rims = np.vstack([g.circle(r, np.array([0.0, 0.0, z])) for z in (-h / 2, h / 2)])
         scene.add_line_segments("/workspace/rims", rims, (120, 150, 230), thickness=3e-4)
         self.generation = -1  # which session the tube nodes were built for
+        self.colliders = False  # the phantoms' collision hulls shown
+        self.model: ModelDrawing | None = None
+
+    def show_colliders(self, shown: bool) -> None:
+        """Show or hide collision-only geoms (the phantoms' hulls), now and for later models."""
+        self.colliders = shown
+        if self.model is not None:
+            self.model.show_colliders(shown)
 
     def show_tube(
         self,
         generation: int,
+        model: mujoco.MjModel,
         chain: Chain,
         magnet_radius: float,
         model_base: np.ndarray,
         desired: np.ndarray | None,
     ) -> None:
-        """(Re)build the tube's nodes for one session's chain; same names replace the old ones."""
+        """(Re)build the nodes for one session's compiled model and chain; same names replace
+        the old ones."""
         scene = self.server.scene
+        tube = [model.body(names.link(j)).id for j in range(len(chain.links))]
+        tube += [model.body(names.magnet(k)).id for k in range(chain.magnet_count)]
+        self.model = ModelDrawing(self.server, model, tube, self.colliders)
+        scene.configure_environment_map(None)  # mjviser turns one on (see __init__ for why not)
         cylinder = g.unit_cylinder()
         n_links = len(chain.links)
         lengths = np.array([2 * link.com for link in chain.links])
@@ -193,8 +212,9 @@ class Scene:
         self._drawn: Overlays | None = None
         self.generation = generation
 
-    def draw(self, truth: PlantState, overlays: Overlays) -> None:
-        """Pose every moving node for one state, and the overlays if they are new."""
+    def draw(self, truth: PlantState, bodies: BodyPoses, overlays: Overlays) -> None:
+        """Pose every moving node for one state (the tube from `truth`, the model's other
+        moving bodies, if any, from `bodies`), and the overlays if they are new."""
         wxyzs = truth.link_quaternions
         m = len(truth.magnet_positions)
         # The magnets' frames are the last link's: their centres lie on its axis.
@@ -214,6 +234,8 @@ class Scene:
             if overlays is not self._drawn:
                 self._draw_overlays(overlays)
                 self._drawn = overlays
+            if self.model is not None:
+                self.model.draw(bodies)
 
     def _draw_overlays(self, overlays: Overlays) -> None:
         if overlays.model is not None:
