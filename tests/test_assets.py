@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from twin.model import names
 from twin.model.assets import generated_files
 from twin.paths import MJCF
 
@@ -25,7 +26,7 @@ def test_scene_steps_one_second_under_random_tip_wrenches(scene, mujoco_warnings
     model = mujoco.MjModel.from_xml_path(str(scene))
     data = mujoco.MjData(model)
     rng = np.random.default_rng(7)
-    magnets = [b for b in range(model.nbody) if model.body(b).name.startswith("magnet")]
+    magnets = [b for b in range(model.nbody) if model.body(b).name.startswith(names.magnet(0)[:-1])]
     for step in range(round(1.0 / model.opt.timestep)):
         if step % 20 == 0:  # a new wrench every 0.1 s, up to 2 mN and 1.5 mN·m per magnet
             scale = np.array([2e-3] * 3 + [1.5e-3] * 3)
@@ -35,4 +36,4 @@ def test_scene_steps_one_second_under_random_tip_wrenches(scene, mujoco_warnings
     assert np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()
     assert not mujoco_warnings
     assert all(w.number == 0 for w in data.warning)
-    assert len(magnets) == 2 and model.ncam == 1 and model.site("tip").id >= 0
+    assert len(magnets) == 2 and model.ncam == 1 and model.site(names.TIP).id >= 0

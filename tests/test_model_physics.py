@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from twin.design import load_design, mechanics
+from twin.model import names
 from twin.model.chain import build_chain
 from twin.model.mjcf import ModelOptions, build_spec
 
@@ -21,7 +22,7 @@ def compiled(design: str, fidelity: str, configuration: str, magnets: int | None
 
 def settle(model, data, moment: np.ndarray, seconds: float) -> None:
     """Hold a world-frame moment on the first magnet until the tube has settled."""
-    body = model.body("magnet0").id
+    body = model.body(names.magnet(0)).id
     for _ in range(round(seconds / model.opt.timestep)):
         data.xfrc_applied[body, 3:] = moment
         mujoco.mj_step(model, data)
@@ -57,7 +58,7 @@ def test_pure_tip_moment_gives_moment_over_stiffness(design: str, axis: str) -> 
         assert abs(angle(model, data, f"f{j:02d}_{other}")) < 1e-12  # stays planar
         assert abs(angle(model, data, f"f{j:02d}_alpha")) < 1e-12
     off_plane = 2 if axis == "y" else 1
-    assert abs(data.site("tip").xpos[3 - off_plane]) < 1e-12
+    assert abs(data.site(names.TIP).xpos[3 - off_plane]) < 1e-12
 
 
 @pytest.mark.parametrize(("design", "paper_deg"), [("long", 40), ("short", 17), ("combined", 57)])
@@ -68,7 +69,7 @@ def test_strong_moment_at_45_degrees_reaches_paper_deflection(design, paper_deg,
     model.opt.gravity[:] = 0
     strong = 2 * mech.K_primary * mech.theta_i_max  # √2× the stop moment on each series
     settle(model, data, strong * np.array([0.0, 1.0, 1.0]) / math.sqrt(2), 8.0)
-    tip_axis = data.xmat[model.body("magnet0").id].reshape(3, 3)[:, 0]
+    tip_axis = data.xmat[model.body(names.magnet(0)).id].reshape(3, 3)[:, 0]
     deflection = math.degrees(math.acos(tip_axis[0]))
     assert abs(deflection - paper_deg) < 1.0
     assert primary_ratio(model, data, mech.theta_i_max) == pytest.approx(1.0, abs=0.02)
@@ -78,7 +79,7 @@ def test_horizontal_tube_drapes_onto_its_stops() -> None:
     mech = mechanics(load_design("long"))
     model, data = compiled("long", "spherical", "horizontal")
     settle(model, data, np.zeros(3), 6.0)
-    drop = -data.site("tip").xpos[2]
+    drop = -data.site(names.TIP).xpos[2]
     assert 0.017 < drop < 0.0185  # DOMAIN.md §1: ≈ 17-18 mm
     assert primary_ratio(model, data, mech.theta_i_max) < 1.02
     # the proximal y-primary flexures carry ~10x their limit moment: all on their stops
@@ -103,10 +104,10 @@ def test_insertion_stage_moves_the_whole_tube_along_its_axis(mujoco_warnings) ->
     model = build_spec(chain, "long", ModelOptions("planar", "horizontal", stage=True)).compile()
     data = mujoco.MjData(model)
     model.opt.gravity[:] = 0
-    data.ctrl[model.actuator("stage").id] = 0.02  # push the tube 20 mm in
+    data.ctrl[model.actuator(names.STAGE).id] = 0.02  # push the tube 20 mm in
     mujoco.mj_step(model, data, round(3.0 / model.opt.timestep))
-    assert data.site("tip").xpos[0] == pytest.approx(0.02, abs=1e-4)  # straight tip at x = 0
-    assert abs(data.site("tip").xpos[2]) < 1e-9 and not mujoco_warnings
+    assert data.site(names.TIP).xpos[0] == pytest.approx(0.02, abs=1e-4)  # straight tip at x = 0
+    assert abs(data.site(names.TIP).xpos[2]) < 1e-9 and not mujoco_warnings
 
 
 def test_tip_camera_looks_along_the_tube_with_the_design_field_of_view() -> None:
@@ -115,4 +116,4 @@ def test_tip_camera_looks_along_the_tube_with_the_design_field_of_view() -> None
     mujoco.mj_forward(model, data)
     assert model.cam_fovy[0] == pytest.approx(math.degrees(design.camera_fov))
     view = -data.cam_xmat[0].reshape(3, 3)[:, 2]  # MuJoCo cameras look along their -z
-    np.testing.assert_allclose(view, data.xmat[model.body("magnet0").id].reshape(3, 3)[:, 0])
+    np.testing.assert_allclose(view, data.xmat[model.body(names.magnet(0)).id].reshape(3, 3)[:, 0])

@@ -8,6 +8,7 @@ import pytest
 
 from twin.design import load_design
 from twin.errors import TwinError
+from twin.model import names
 from twin.model.chain import FIDELITIES, build_chain
 from twin.model.mjcf import CONFIGURATIONS, ModelOptions, build_spec
 from twin.quasistatic.kinematics import (
@@ -61,15 +62,15 @@ def test_forward_kinematics_match_the_mujoco_model(fidelity, configuration) -> N
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
     frames = forward(kin, q)
-    links = [model.body(f"link{j:02d}").id for j in range(kin.n_joints + 1)]
-    magnets = [model.body(f"magnet{k}").id for k in range(CHAIN.magnet_count)]
+    links = [model.body(names.link(j)).id for j in range(kin.n_joints + 1)]
+    magnets = [model.body(names.magnet(k)).id for k in range(CHAIN.magnet_count)]
     np.testing.assert_allclose(frames.rotation, data.xmat[links].reshape(-1, 3, 3), atol=1e-14)
     np.testing.assert_allclose(frames.joint, data.xpos[links[1:]], atol=1e-15)
     np.testing.assert_allclose(frames.com, data.xipos[links], atol=1e-15)
     np.testing.assert_allclose(frames.magnet, data.xpos[magnets], atol=1e-15)
     np.testing.assert_allclose(frames.axis, data.xaxis, atol=1e-14)
     np.testing.assert_allclose(hinge_points(kin, frames), data.xanchor, atol=1e-15)
-    np.testing.assert_allclose(tip_position(kin, frames), data.site("tip").xpos, atol=1e-15)
+    np.testing.assert_allclose(tip_position(kin, frames), data.site(names.TIP).xpos, atol=1e-15)
 
 
 def test_segment_positions_are_every_second_joint_plus_half_a_pitch() -> None:

@@ -15,6 +15,7 @@ import pytest
 
 from twin.design import load_design
 from twin.field import load_calibration
+from twin.model import names
 from twin.model.chain import FIDELITIES, build_chain
 from twin.model.mjcf import ModelOptions, build_spec
 from twin.quasistatic import Field, QuasiStaticModel, linear_field, uniform_field
@@ -58,10 +59,10 @@ class _Plant:
         options = ModelOptions(fidelity=fidelity, configuration=configuration)
         self.model = build_spec(CHAIN, "long", options).compile()
         self.data = mujoco.MjData(self.model)
-        self.magnets = [self.model.body(f"magnet{k}").id for k in range(CHAIN.magnet_count)]
+        self.magnets = [self.model.body(names.magnet(k)).id for k in range(CHAIN.magnet_count)]
         ends = [2 * i + 2 for i in range(len(CHAIN.flexures) // 2)]  # link of segment i's end
-        self.ends = [self.model.body(f"link{j:02d}").id for j in ends]
-        self.tip = self.model.site("tip").id
+        self.ends = [self.model.body(names.link(j)).id for j in ends]
+        self.tip = self.model.site(names.TIP).id
 
     def settle(self, field: Field) -> tuple[np.ndarray, np.ndarray, float]:
         """Segment end points, tip and the last max |qvel| after stepping to rest."""

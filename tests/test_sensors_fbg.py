@@ -10,6 +10,7 @@ import pytest
 
 from twin.design.tube import load_design
 from twin.errors import TwinError
+from twin.model import names
 from twin.model.chain import build_chain
 from twin.model.mjcf import ModelOptions, build_spec, mount_position, mount_rotation
 from twin.sensors import Calibration, FbgConfig, FbgSensor, Fibre, ShapeReconstruction
@@ -91,7 +92,7 @@ def test_gauge_curvature_of_the_chain_is_joint_angle_over_a_segment():
         name, angle = ("beta", beta) if flexure.primary == "y" else ("gamma", gamma)
         data.qpos[model.jnt_qposadr[model.joint(f"f{j:02d}_{name}").id]] = angle
     mujoco.mj_kinematics(model, data)
-    links = [model.body(f"link{j:02d}").id for j in range(len(CHAIN.links))]
+    links = [model.body(names.link(j)).id for j in range(len(CHAIN.links))]
     frames = Frames(0.0, data.xpos[links], data.xmat[links].reshape(-1, 3, 3))
     stations = np.asarray(CHAIN.fibre_stations)
     curvatures = gauge_curvatures(frames, CHAIN.link_starts, stations, 2 * CHAIN.pitch)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from twin.design.tube import load_design
+from twin.model import names
 from twin.model.chain import build_chain
 from twin.model.mjcf import ModelOptions, build_spec
 from twin.sensors import (
@@ -49,8 +50,8 @@ class Frames:
 def shapes() -> list[Frames]:
     model = build_spec(CHAIN, "long", ModelOptions("spherical", "vertical")).compile()
     data = mujoco.MjData(model)
-    links = [model.body(f"link{j:02d}").id for j in range(len(CHAIN.links))]
-    tip = model.site("tip").id
+    links = [model.body(names.link(j)).id for j in range(len(CHAIN.links))]
+    tip = model.site(names.TIP).id
     settled = []
     for moment in MOMENTS:
         mujoco.mj_resetData(model, data)

@@ -12,6 +12,7 @@ import numpy as np
 
 from twin.bench.model import TIP_MOMENT, loaded_model
 from twin.design import load_design
+from twin.model import names
 from twin.model.chain import build_chain
 from twin.model.mjcf import ModelOptions, build_spec
 
@@ -23,7 +24,7 @@ def ball_model() -> tuple[mujoco.MjModel, np.ndarray]:
     spec = build_spec(chain, "long", ModelOptions("spherical", "horizontal"))
     stiffness = []
     for j, flexure in enumerate(chain.flexures):
-        body = spec.body(f"link{j + 1:02d}")
+        body = spec.body(names.link(j + 1))
         for hinge in list(body.joints):
             spec.delete(hinge)
         body.add_joint(
@@ -55,7 +56,7 @@ def ball_run(timestep: float) -> tuple[bool, float]:
     balls, stiffness = ball_model()
     balls.opt.timestep = timestep
     data = mujoco.MjData(balls)
-    data.xfrc_applied[balls.body("magnet0").id, 3:] = TIP_MOMENT
+    data.xfrc_applied[balls.body(names.magnet(0)).id, 3:] = TIP_MOMENT
 
     def step() -> None:
         passive_torque(balls, data, stiffness)

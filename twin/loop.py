@@ -47,44 +47,6 @@ def effective_rate(rate_hz: float, timestep: float, what: str) -> float:
 
 
 @dataclass(frozen=True)
-class Estimate:
-    """What the estimator believes about the tube; `sources` holds each contributor's own
-    estimate (e.g. the quasi-static model's) under its name."""
-
-    time: float
-    tip_position: np.ndarray
-    tip_rotation: np.ndarray
-    segment_positions: np.ndarray
-    magnet_positions: np.ndarray
-    converged: bool = True  # False when a model solve or filter did not converge
-    sources: Mapping[str, Estimate] = field(default_factory=dict)
-    dropped: tuple[str, ...] = ()  # sensors whose sample was missing this tick
-
-    @property
-    def finite(self) -> bool:
-        return bool(np.isfinite(self.tip_position).all() and np.isfinite(self.tip_rotation).all())
-
-
-@dataclass(frozen=True)
-class Target:
-    """What a tracking controller wants now: a tip position and the tip angles for it."""
-
-    position: np.ndarray  # (3,) m
-    angles: np.ndarray  # (2,) θ_y, θ_z in the base frame, rad
-
-
-@dataclass(frozen=True)
-class Command:
-    """What the controller asks of the rig until its next tick."""
-
-    currents: np.ndarray  # (3,) A, what the amplifiers are asked for
-    field: np.ndarray  # (3,) T, the field the controller wanted at the tip
-    saturated: bool  # the coils could not make it: `currents` were scaled down
-    target: Target | None = None
-    stage_target: float | None = None  # m, where the insertion stage should go (None: stay)
-
-
-@dataclass(frozen=True)
 class Channel(Generic[R_co]):
     """The typed key of one sensor's samples: `readings.latest(FBG)` is an `FbgMeasurement`
     (or None), with no string keys or isinstance checks in the stages that read it.
@@ -121,6 +83,46 @@ class Readings(Mapping[str, object]):
 
     def without(self, names: frozenset[str]) -> Readings:
         return Readings({k: v for k, v in self._values.items() if k not in names})
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What the estimator believes about the tube; `sources` holds each contributor's own
+    estimate (e.g. the quasi-static model's) under its name."""
+
+    time: float
+    tip_position: np.ndarray
+    tip_rotation: np.ndarray
+    segment_positions: np.ndarray
+    magnet_positions: np.ndarray
+    converged: bool = True  # False when a model solve or filter did not converge
+    sources: Mapping[str, Estimate] = field(default_factory=dict)
+    dropped: tuple[str, ...] = ()  # sensors whose sample was missing this tick
+    # the tick's readings, for controllers that look at a sensor themselves (a camera)
+    readings: Readings = field(default_factory=Readings)
+
+    @property
+    def finite(self) -> bool:
+        return bool(np.isfinite(self.tip_position).all() and np.isfinite(self.tip_rotation).all())
+
+
+@dataclass(frozen=True)
+class Target:
+    """What a tracking controller wants now: a tip position and the tip angles for it."""
+
+    position: np.ndarray  # (3,) m
+    angles: np.ndarray  # (2,) θ_y, θ_z in the base frame, rad
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the controller asks of the rig until its next tick."""
+
+    currents: np.ndarray  # (3,) A, what the amplifiers are asked for
+    field: np.ndarray  # (3,) T, the field the controller wanted at the tip
+    saturated: bool  # the coils could not make it: `currents` were scaled down
+    target: Target | None = None
+    stage_target: float | None = None  # m, where the insertion stage should go (None: stay)
 
 
 class Sensor(Protocol[R_co]):
@@ -396,7 +398,10 @@ class SimLoop:
         estimate = self.estimator.update(truth.time, readings, truth.currents)
         if not estimate.finite:
             return self._diverged(truth)
-        command = self.controller.update(truth.time, estimate)
+        # The controller sees this tick's readings beside the estimate; the record keeps the
+        # estimate alone (the readings are in the sample, less its unrecorded channels).
+        seen = replace(estimate, readings=readings) if readings else estimate
+        command = self.controller.update(truth.time, seen)
         self.plant.set_currents(command.currents)
         if command.stage_target is not None:
             self.plant.set_stage_target(command.stage_target)
