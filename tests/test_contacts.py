@@ -3,13 +3,16 @@ inside the lumen, never collides with itself, and agrees with the mesh-SDF oracl
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from twin.bench.phantom import MAX_FIELD, insert, scene, steering
 
 LIMIT = 0.5e-3  # m: penetration and excess beyond the lumen radius
-TURN = 1.1  # s: the field turns once the tip is ~30 mm in
+TURN = 1.1  # s: the field turns once the stage has moved 30 mm (the tip 16-30 mm in)
+STAGE_END = 28e-3  # m: the stage's position at the end of an insertion (~59 mm in)
 
 
 def _check_inside(run, plant) -> None:
@@ -20,28 +23,24 @@ def _check_inside(run, plant) -> None:
 
 
 @pytest.mark.parametrize(
-    "placement",
-    [
-        "vertical",
-        pytest.param(
-            "horizontal",
-            marks=pytest.mark.xfail(
-                reason="horizontal: with a contact margin the sagging tube's tip catches "
-                "under the entry and slides beneath the phantom (reported to the lead)",
-                strict=False,
-            ),
-        ),
-    ],
+    ("placement", "angle_deg"),
+    [("vertical", 45.0), ("horizontal", 45.0), ("horizontal", -45.0)],
 )
-def test_insertion_at_top_speed_stays_in_the_artery(placement: str) -> None:
+def test_insertion_at_top_speed_stays_in_the_artery(placement: str, angle_deg: float) -> None:
+    """Horizontal, the stage starts retracted to HORIZONTAL_START and the field lifts the
+    sagging tip onto the entry's axis while the stage holds, as a user does; steered to
+    −45° the tip runs into the fork's divider on its way to the external branch."""
     plant, part, _ = scene("planar", "artery", placement)
-    run = insert(plant, part, 60e-3, steering(placement, TURN), 2.0)
+    wanted = steering(placement, TURN, angle=math.radians(angle_deg))
+    run = insert(plant, part, STAGE_END - plant.stage.start, wanted, 2.0)
     _check_inside(run, plant)
 
 
-def test_field_stepped_to_its_maximum_in_the_lumen() -> None:
-    plant, part, _ = scene("planar", "artery", "vertical")
-    run = insert(plant, part, 50e-3, steering("vertical", TURN), 2.0, step_field_at=1.6)
+@pytest.mark.parametrize("placement", ["vertical", "horizontal"])
+def test_field_stepped_to_its_maximum_in_the_lumen(placement: str) -> None:
+    plant, part, _ = scene("planar", "artery", placement)
+    depth = STAGE_END - 10e-3 - plant.stage.start
+    run = insert(plant, part, depth, steering(placement, TURN), 2.0, step_field_at=1.6)
     _check_inside(run, plant)
     assert pytest.approx(50e-3) == MAX_FIELD
 

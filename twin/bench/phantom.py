@@ -5,7 +5,9 @@ The insertion is the hard case for contacts: the stage pushes in at its top spee
 field across the tube presses the tip into the wall. Each row reports the real-time factor
 of the plant step (field, wrench, mj_step1/2), the contacts per step, and the deepest
 penetration on any step (`Plant.worst_wall_depth`); the free-space row is the same tube, the
-same programme, no phantom. `insert` and `lumen_excess` are shared with tests/test_contacts.py.
+same programme, no phantom. Rows for both placements: horizontal, the stage starts at
+`HORIZONTAL_START` and the field lifts the tip before the stage moves. `insert` and
+`lumen_excess` are shared with tests/test_contacts.py.
 """
 
 from __future__ import annotations
@@ -39,6 +41,11 @@ STEER_FIELD = 30e-3  # T across the tube: presses the tip into the wall as it go
 LIFT_FIELD = 36e-3  # T up: holds the horizontal tube's tip on the entry's axis (measured)
 MAX_FIELD = 50e-3  # T: the coils' reach at the tip (scenarios' max_field_mT)
 RETRACT_MARGIN = 0.5e-3  # m behind the phantom's recorded stage retraction
+# Horizontal, the tube's tip sags ~34 mm below the entry at rest, and lifting it swings it
+# ~13 mm forward: started just behind the recorded retraction, the tip rises against the
+# entry face and slides under the phantom. A user retracts further (README's scenario: -45 mm
+# of the stage's ±50 mm; the shipped placements need ~31.3 mm), lifts, then inserts.
+HORIZONTAL_START = -45e-3  # m
 
 
 @dataclass
@@ -74,9 +81,12 @@ def scene(
     contact: ContactSettings | None = CONTACT,
     sdf: bool = False,
     stage_speed: float = TOP_SPEED,
+    start: float | None = None,
 ) -> tuple[Plant, PhantomPart | None, Chain]:
     """The combined tube on the stage in `placement`'s configuration, retracted in front of
-    `phantom` (none: free space, same stage start), resting on its stops."""
+    `phantom` (none: free space, same stage start), resting on its stops. The stage starts at
+    `start` (m); by default just behind the phantom's recorded retraction, or, horizontal, at
+    `HORIZONTAL_START` so the tip can be lifted onto the entry's axis before it goes in."""
     chain = build_chain(load_design(DESIGN), magnet_count=MAGNETS)
     configuration: Configuration = "vertical" if placement == "vertical" else "horizontal"
     options = ModelOptions(fidelity, configuration, stage=True)
@@ -92,7 +102,10 @@ def scene(
     parts.append(WallContact())
     model = compose(f"{DESIGN}_{fidelity}_{phantom}", parts).compile()
     rest = QuasiStaticModel(chain, fidelity, configuration).solve(uniform_field(np.zeros(3))).q
-    start = -(loaded.metadata["parameters"]["stage_retraction_mm"] * 1e-3 + RETRACT_MARGIN)
+    if start is None and configuration == "horizontal":
+        start = HORIZONTAL_START
+    elif start is None:
+        start = -(loaded.metadata["parameters"]["stage_retraction_mm"] * 1e-3 + RETRACT_MARGIN)
     plant = Plant(
         model,
         chain,
@@ -237,36 +250,44 @@ def steering(
 
 
 BENCH_SECONDS = 4.0
-BENCH_DEPTH = 60e-3  # m of insertion
-BENCH_TURN = 1.1  # s: the field turns 30 mm in
+BENCH_STAGE_END = 28e-3  # m: where the insertion ends (~59 mm past the entry)
+BENCH_TURN = 1.1  # s: the field turns once the stage has moved 30 mm
+PLACEMENTS = ("vertical", "horizontal")
 
 
 def run(as_json: bool) -> None:
     rows = []
     for fidelity in FIDELITIES:
-        free = None
-        for phantom in (None, "artery"):
-            plant, part, _ = scene(fidelity, phantom, "vertical")
-            result = insert(
-                plant, part, BENCH_DEPTH, steering("vertical", BENCH_TURN), BENCH_SECONDS
-            )
-            row = {
-                "fidelity": fidelity,
-                "scene": "free" if phantom is None else phantom,
-                "timestep_ms": plant.timestep * 1e3,
-                "real_time_factor": result.real_time_factor,
-                "step_us": result.step_us,
-                "contacts_mean": result.contacts_mean,
-                "max_penetration_mm": plant.worst_wall_depth * 1e3,
-                "lumen_excess_mm": (
-                    result.worst_excess * 1e3 if math.isfinite(result.worst_excess) else 0.0
-                ),
-                "cost_vs_free": 1.0 if free is None else result.step_us / free,
-            }
-            free = free or result.step_us
-            rows.append(row)
+        for placement in PLACEMENTS:
+            free = None
+            for phantom in (None, "artery"):
+                plant, part, _ = scene(fidelity, phantom, placement)
+                result = insert(
+                    plant,
+                    part,
+                    BENCH_STAGE_END - plant.stage.start,
+                    steering(placement, BENCH_TURN),
+                    BENCH_SECONDS,
+                )
+                row = {
+                    "fidelity": fidelity,
+                    "placement": placement,
+                    "scene": "free" if phantom is None else phantom,
+                    "timestep_ms": plant.timestep * 1e3,
+                    "real_time_factor": result.real_time_factor,
+                    "step_us": result.step_us,
+                    "contacts_mean": result.contacts_mean,
+                    "max_penetration_mm": plant.worst_wall_depth * 1e3,
+                    "lumen_excess_mm": (
+                        result.worst_excess * 1e3 if math.isfinite(result.worst_excess) else 0.0
+                    ),
+                    "cost_vs_free": 1.0 if free is None else result.step_us / free,
+                }
+                free = free or result.step_us
+                rows.append(row)
     emit(
-        "combined tube inserted through the vertical artery at top stage speed, steered",
+        "combined tube inserted through the artery at top stage speed, steered into the wall "
+        "(horizontal: retracted to -45 mm, lifted, then inserted)",
         rows,
         as_json,
     )

@@ -118,85 +118,21 @@ def _observe_kernel(
         y = z − H x, S = H P Hᵀ + R, K = P Hᵀ S⁻¹, x ← x + K y,
         P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ  (Joseph form), then P ← (P + Pᵀ)/2.
     False (x, P left as they are) where P is not finite: the filter has diverged."""
-    dim, n, rows = x.shape[0], model.shape[0], z.shape[0]
+    n = model.shape[0]
     if predict:
-        for i in range(n):
-            x[i] += model[i] - last_model[i]
-        for i in range(dim):
-            for j in range(dim):
-                P[i, j] += Q[i, j]
-    for i in range(n):
-        last_model[i] = model[i]
+        x[:n] += model - last_model  # B u with B = [I; 0]
+        P += Q  # F P Fᵀ + Q with F = I
+    last_model[:] = model
     if not np.isfinite(P).all():
         return False
-    y = np.empty(rows)
-    for a in range(rows):
-        s = 0.0
-        for j in range(dim):
-            s += H[a, j] * x[j]
-        y[a] = z[a] - s
-    PHT = np.empty((dim, rows))
-    for i in range(dim):
-        for a in range(rows):
-            s = 0.0
-            for j in range(dim):
-                s += P[i, j] * H[a, j]
-            PHT[i, a] = s
-    S = np.empty((rows, rows))
-    for a in range(rows):
-        for b in range(rows):
-            s = 0.0
-            for j in range(dim):
-                s += H[a, j] * PHT[j, b]
-            S[a, b] = s + R[a, b]
-    SI = np.linalg.inv(S)
-    K = np.empty((dim, rows))
-    for i in range(dim):
-        for b in range(rows):
-            s = 0.0
-            for a in range(rows):
-                s += PHT[i, a] * SI[a, b]
-            K[i, b] = s
-    for i in range(dim):
-        s = 0.0
-        for a in range(rows):
-            s += K[i, a] * y[a]
-        x[i] += s
-    IKH = np.empty((dim, dim))
-    for i in range(dim):
-        for j in range(dim):
-            s = 0.0
-            for a in range(rows):
-                s += K[i, a] * H[a, j]
-            IKH[i, j] = (1.0 if i == j else 0.0) - s
-    T = np.empty((dim, dim))  # (I − K H) P
-    for i in range(dim):
-        for j in range(dim):
-            s = 0.0
-            for k in range(dim):
-                s += IKH[i, k] * P[k, j]
-            T[i, j] = s
-    KR = np.empty((dim, rows))
-    for i in range(dim):
-        for b in range(rows):
-            s = 0.0
-            for a in range(rows):
-                s += K[i, a] * R[a, b]
-            KR[i, b] = s
-    new = np.empty((dim, dim))
-    for i in range(dim):
-        for j in range(dim):
-            s = 0.0
-            for k in range(dim):
-                s += T[i, k] * IKH[j, k]
-            t = 0.0
-            for a in range(rows):
-                t += KR[i, a] * K[j, a]
-            new[i, j] = s + t
-    for i in range(dim):
-        for j in range(dim):
-            P[i, j] = (new[i, j] + new[j, i]) / 2
-    return np.isfinite(P).all()
+    y = z - H @ x
+    PHT = P @ H.T
+    K = PHT @ np.linalg.inv(H @ PHT + R)
+    x += K @ y
+    IKH = np.eye(x.shape[0]) - K @ H
+    joseph = IKH @ P @ IKH.T + K @ R @ K.T
+    P[:] = (joseph + joseph.T) / 2
+    return bool(np.isfinite(P).all())
 
 
 class _Kernels:

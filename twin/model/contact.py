@@ -53,13 +53,28 @@ class ContactSettings:
     100 mm/s, 5 ms step): MuJoCo's defaults let the tube sink 0.65-1.7 mm into the hulls
     (about the stage's 0.5 mm per step times the 20 ms contact time constant); a 0.3 mm
     margin with a 10 ms time constant keeps the vertical insertion at 0 mm penetration and
-    ~1.8 mm inside the lumen, at no measurable cost. `speculative` contacts are slower
+    ~1.8 mm inside the lumen, at no measurable cost, but horizontal, steered towards the
+    external branch, the tip runs into the fork's divider at 100 mm/s and sinks 0.75 mm
+    (spherical 1.36 mm). A 5 ms time constant (one step; the scenes run with `refsafe` off,
+    so MuJoCo does not clamp it to two) holds that to 0.32 mm (spherical 0.26 mm) and leaves
+    the other cases at 0-0.08 mm, with no warnings. `speculative` contacts are slower
     (2-5x) and their contact `dist` is a time of impact, not a depth, so the wall-depth
-    sensor reads nonsense with them: off. `multiccd` stays on (MuJoCo 4's default)."""
+    sensor reads nonsense with them: off. `multiccd` stays on (MuJoCo 4's default).
+
+    What contacts cost (planar, vertical artery, MuJoCo timers, quiet machine): ~210 us per
+    mj_step against ~76 us in free space, of which collision ~85 us (broad phase ~20, mid- and
+    narrow phase ~65: the BVH of the 486 ring hulls walked once per tube body inside the
+    phantom; only ~8 geom pairs reach the convex collider, ~1-2 us each), the solver ~+25 us,
+    kinematics of the hulls ~+7 us. None of the contact settings moves it beyond the noise:
+    ccd_iterations 10 / tolerance 1e-4, multiccd off, margin 0-0.15 mm, island off, solver
+    iterations 20 / tolerance 1e-6, dense or sparse Jacobians, elliptic cones; the midphase
+    off costs +60 %, splitting the hulls into 18-222 bodies moves the cost to the broad phase,
+    merging rings into longer hulls intrudes into the lumen. Fewer tube bodies against the
+    hulls, or fewer hulls, is what would take it down."""
 
     margin: float = 0.3e-3
     gap: float = 0.0
-    solref: tuple[float, float] = (0.01, 1.0)
+    solref: tuple[float, float] = (0.005, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
     friction: float = 0.3
     multiccd: bool = True
