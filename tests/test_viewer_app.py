@@ -32,7 +32,8 @@ from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import load_scenario
 from twin.viewer import Session, Viewer, free_steering, from_scenario
 from twin.viewer.app import FRAME_HZ, is_loopback, url_for
-from twin.viewer.controls import PLOT_SAMPLES, field_angles, field_rotation
+from twin.viewer.camera import MUJOCO_TO_VISER
+from twin.viewer.controls import NO_TIP_CAMERA, PLOT_SAMPLES, field_angles, field_rotation
 from twin.viewer.scene import TRACE_POINTS
 from twin.viewer.session import FREE_STEERING, FREE_WINDOW_S, shipped_scenarios
 
@@ -64,6 +65,38 @@ placement = "horizontal"
 def artery_push(folder: Path) -> Session:
     path = folder / "artery_push.toml"
     path.write_text(ARTERY_PUSH)
+    return from_scenario(load_scenario(path))
+
+
+# README's example: the feasibility rig retracted in front of the artery, the tip held on the
+# entry's axis by a 36 mT field up, pushed in from 1.5 s, seen by the 200×200 tip camera at
+# 30 Hz; 20 s, so that flat out it never ends while a test looks.
+CAMERA_SCENARIO = """name = "artery_camera"
+rig = "feasibility"
+fidelity = "planar"
+duration_s = 20
+
+[control]
+kind = "field"
+points = [[0, 0, 0, 36], [20, 0, 0, 36]]
+
+[stage]
+start_mm = -45
+max_speed_mm_per_s = 10
+schedule = [[0, -45], [1.5, -45], [4, -10]]
+
+[[phantom]]
+name = "artery"
+placement = "horizontal"
+
+[tip_camera]
+video = false
+"""
+
+
+def artery_push_with_camera(folder: Path) -> Session:
+    path = folder / "artery_camera.toml"
+    path.write_text(CAMERA_SCENARIO)
     return from_scenario(load_scenario(path))
 
 
@@ -490,3 +523,55 @@ def test_cli_view_rejects_bad_input(args: list[str], message: str) -> None:
     result = subprocess.run([*TWIN, "view", *args], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert message in result.stderr
+
+
+def test_the_tip_camera_shows_live_in_the_panel_and_its_frustum_rides_on_the_tip(
+    start: Callable[..., Viewer], tmp_path: Path
+) -> None:
+    viewer = start(artery_push_with_camera(tmp_path), speed=None)  # flat out
+    image = viewer.controls.tip_camera
+    scene = viewer.server.scene
+    wait_until(lambda: len(viewer.image_updates) > 5, what="the first camera frames shown")
+    assert image.image.shape == (200, 200, 3) and "200×200" in image.label
+    frustum = scene.get_handle_by_name("/tube/tip_camera")
+    assert frustum is not None and frustum.visible
+    wait_until(lambda: viewer.snapshot.time > 1.5, timeout=30, what="the stage to push")
+    first, where, sim = image.image.copy(), np.array(frustum.position), viewer.snapshot.time
+    updates, wall = len(viewer.image_updates), time.perf_counter()
+    time.sleep(2.0)
+    rate = (len(viewer.image_updates) - updates) / (time.perf_counter() - wall)
+    moved = viewer.snapshot.time - sim
+    # The image follows the run at the frame rate, whatever the sim pays for rendering it.
+    made = moved * viewer.session.loop.rates["tip_camera"] / 2.0  # frames the camera made a s
+    print(f"tip camera: {rate:.1f} images/s of {made:.1f} made, sim {moved / 2:.2f}× real time")
+    # The panel shows every frame the camera makes, up to the scene's FRAME_HZ: ≥ 25 a second
+    # wherever the sim with its camera keeps ≥ 0.875× real time (on this 2-core machine, flat
+    # out, 1.5-2.3×; a neighbour's load has pulled it to 0.7×, which makes 20 frames a second).
+    assert rate >= min(25.0, 0.9 * made), f"{rate:.1f} images/s of {made:.1f} made"
+    assert rate <= FRAME_HZ + 1.0  # not more often than the scene is drawn
+    assert np.abs(image.image.astype(int) - first).mean() > 1.0, "the image stands still"
+    # The frustum rides on the tip: it went in with the stage, looking along the tube.
+    viewer.pause()
+    wait_until(lambda: drawn(viewer), what="the paused state drawn")
+    snap, pose = viewer.snapshot, (np.array(frustum.position), np.array(frustum.wxyz))
+    assert np.linalg.norm(pose[0] - where) > 3e-3  # ≥ 3 mm in 2 s at 10 mm/s
+    plant = snap.session.loop.plant
+    k = plant.model.camera(names.TIP_CAMERA).id
+    np.testing.assert_allclose(snap.camera.position, plant.data.cam_xpos[k], atol=1e-12)
+    np.testing.assert_allclose(pose[0], snap.camera.position, atol=1e-6)  # float32 on the wire
+    assert np.linalg.norm(pose[0] - snap.truth.tip_position) < 3e-3
+    # viser's frustum looks along its +z: MuJoCo's camera's -z, the tip link's axis (its x).
+    look = vtf.SO3(pose[1]).as_matrix()[:, 2]
+    np.testing.assert_allclose(look, -plant.data.cam_xmat[k].reshape(3, 3)[:, 2], atol=1e-5)
+    np.testing.assert_allclose(
+        vtf.SO3(pose[1]).as_matrix(),
+        plant.data.cam_xmat[k].reshape(3, 3) @ MUJOCO_TO_VISER,
+        atol=1e-5,
+    )
+    assert look @ snap.truth.link_rotations[-1][:, 0] > 0.99
+
+    viewer.load(free_steering("long", "vertical"), running=False)  # no tip camera
+    wait_until(lambda: drawn(viewer), what="the free tube drawn")
+    assert scene.get_handle_by_name("/tube/tip_camera") is None
+    assert viewer.snapshot.camera is None
+    wait_until(lambda: image.label == NO_TIP_CAMERA, what="the panel says there is none")

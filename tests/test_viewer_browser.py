@@ -14,8 +14,8 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from playwright.sync_api import Page, sync_playwright
-from test_viewer_app import artery_push, drawn, free_port, wait_until
+from playwright.sync_api import Locator, Page, sync_playwright
+from test_viewer_app import artery_push_with_camera, drawn, free_port, wait_until
 
 from twin.paths import REPO
 from twin.viewer import Viewer, free_steering
@@ -33,6 +33,7 @@ FLAGS = [
     "--disable-quic",
 ]
 SCREENSHOT = REPO / "test-artifacts" / "viewer.png"  # the artery phantom scenario
+TIP_CAMERA_SHOT = REPO / "test-artifacts" / "viewer_tip_camera.png"  # its panel image
 STEERING_SCREENSHOT = REPO / "test-artifacts" / "viewer_free_steering.png"
 VIEWPORT = {"width": 1280, "height": 800}
 PANEL_LEFT = 940  # px: the GUI panel's left edge at this viewport; the 3D canvas lies left
@@ -61,6 +62,13 @@ def canvas(page: Page, path: Path) -> np.ndarray:
     path.parent.mkdir(exist_ok=True)
     page.screenshot(path=path)
     return iio.imread(path)[:, :PANEL_LEFT, :3]
+
+
+def tip_camera_image(image: Locator, path: Path) -> np.ndarray:
+    """The panel's tip-camera image as the page shows it, kept at `path`: (h, w, 3) uint8."""
+    path.parent.mkdir(exist_ok=True)
+    image.screenshot(path=path)
+    return iio.imread(path)[..., :3]
 
 
 def phantom_pixels(image: np.ndarray) -> int:
@@ -106,10 +114,19 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path:
             colours = np.unique(free.reshape(-1, 3), axis=0)
             assert len(colours) > 200, "the 3D canvas looks blank"
 
-            # A phantom scenario: the phantom is the compiled model's own geoms, drawn.
-            viewer.load(artery_push(tmp_path), running=True)
+            # A phantom scenario: the phantom is the compiled model's own geoms, drawn, and
+            # the tip camera's live image in the panel.
+            viewer.load(artery_push_with_camera(tmp_path), running=True)
             wait_until(lambda: drawn(viewer), what="the artery scene drawn")
             time.sleep(3.0)  # the browser has taken the phantom's mesh; the stage pushes
+            label = page.get_by_text("tip camera: 200×200", exact=False)
+            image = label.locator("xpath=following-sibling::div//img")
+            image.scroll_into_view_if_needed()
+            first = tip_camera_image(image, tmp_path / "first.png")
+            time.sleep(1.0)
+            seen = tip_camera_image(image, TIP_CAMERA_SHOT)
+            assert len(np.unique(seen.reshape(-1, 3), axis=0)) > 100, "no camera image shown"
+            assert np.abs(seen.astype(int) - first).mean() > 1.0, "the camera image stands still"
             shown = canvas(page, SCREENSHOT)
             # Measured: ~5400 more than the free-steering picture, whose coils' rings and
             # stop colours hold ~23000 such pixels.

@@ -49,3 +49,9 @@ def loop(as_json: JsonFlag = False) -> None:
 def phantom(as_json: JsonFlag = False) -> None:
     """Combined tube inserted through the artery at top stage speed: RTF, contacts, depth."""
     _run("phantom", as_json)
+
+
+@app.command()
+def camera(as_json: JsonFlag = False) -> None:
+    """Tip camera: render and JPEG ms, headless real-time factor with and without it."""
+    _run("camera", as_json)

@@ -37,3 +37,20 @@ def threads_on_one_cpu() -> Iterator[None]:
         yield
     finally:
         os.sched_setaffinity(0, allowed)
+
+
+@contextmanager
+def threads_on_every_cpu() -> Iterator[None]:
+    """The opposite, for one of the viewer's threads while it builds a session: threads
+    started inside may run on every CPU the process's main thread may. Software GL (Mesa's
+    llvmpipe) starts its rasteriser threads when the process's first renderer is made; made
+    on one CPU, a 200×200 frame of the artery took 37 ms instead of 10."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield
+        return
+    mine = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, os.sched_getaffinity(os.getpid()))
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, mine)

@@ -10,6 +10,10 @@ Threads and what they own:
   second;
 - viser's own threads serve the page and websockets and run the GUI callbacks, which queue
   commands (or swap the manual controller's wanted field, one atomic reference).
+A scenario's tip camera renders inside the loop's tick, on the sim thread; the loop hands each
+frame to a latest-frame slot (`SimLoop.watch`), which puts it in the panel there and then (on
+a FRAME_HZ grid); a snapshot takes the newest with the camera's pose, and its drawing poses
+the camera's frustum.
 Browsers come and go without the sim noticing: viser broadcasts to whoever is connected.
 All of them run on one CPU (`threads_on_one_cpu`): they take turns on the GIL regardless.
 
@@ -38,6 +42,7 @@ from typing import Any
 import numpy as np
 import typer
 import viser
+from viser import GuiImageHandle
 
 from twin.errors import TwinError
 from twin.field import load_coils
@@ -46,7 +51,17 @@ from twin.model.mjcf import mount_position
 from twin.plant import PlantState
 from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import Scenario, load_scenario
+from twin.sensors.camera import CameraFrame
 from twin.viewer.affinity import threads_on_one_cpu
+from twin.viewer.camera import (
+    CameraView,
+    LatestFrame,
+    camera_id,
+    camera_shape,
+    camera_view,
+    latest_frames,
+    release_gl_context,
+)
 from twin.viewer.controls import Controls
 from twin.viewer.model import BodyPoses
 from twin.viewer.scene import TRACE_POINTS, Overlays, Scene
@@ -92,6 +107,7 @@ class Snapshot:
     health: dict[str, Any]
     metrics: dict[str, Any] | None  # once a scenario has run to its end
     stopped: str  # why the loop stopped early (the plant blew up, the estimator diverged)
+    camera: CameraView | None = None  # the tip camera's newest frame and pose, if it has one
 
     @property
     def time(self) -> float:
@@ -118,7 +134,13 @@ class Viewer:
         self.frame_us: deque[float] = deque(maxlen=1000)
         self.gui_us: deque[float] = deque(maxlen=1000)
         self.physics_s = 0.0
+        # perf_counter times the panel's tip-camera image was replaced (its update rate)
+        self.image_updates: deque[float] = deque(maxlen=1000)
+        self._image: GuiImageHandle | None = None  # the panel's, once it is built
+        self._image_due = 0.0  # perf_counter time the panel may take its next image
+        self._frames: LatestFrame | None = None
         self._session = session
+        self._watch(session)
         self._generation = 0
         self._running = running
         self._metrics: dict[str, Any] | None = None
@@ -145,6 +167,7 @@ class Viewer:
             self.scene = Scene(self.server, load_coils())
             self._publish()
             self.controls = Controls(self, scenarios or {})
+            self._image = self.controls.tip_camera
             self._threads = [
                 threading.Thread(target=self._simulate, name="twin-sim", daemon=True),
                 threading.Thread(target=self._refresh_gui, name="twin-gui", daemon=True),
@@ -219,12 +242,17 @@ class Viewer:
     # The sim thread.
 
     def _simulate(self) -> None:
-        while not self._stop.is_set():
-            if not self._running:
-                self._run_commands(timeout=0.1)
-                continue
-            self._advance()
-            self._run_commands(timeout=self._pace())
+        try:
+            while not self._stop.is_set():
+                if not self._running:
+                    self._run_commands(timeout=0.1)
+                    continue
+                self._advance()
+                self._run_commands(timeout=self._pace())
+        finally:
+            # A context stays bound to a thread that ends holding it: let go, so that the
+            # thread that frees the camera's renderer can take it.
+            release_gl_context()
 
     def _run_commands(self, timeout: float) -> None:
         """Run queued commands, waiting up to `timeout` s for the first one."""
@@ -252,10 +280,13 @@ class Viewer:
         # Chunks of half a frame's wall time: commands are never far from a chunk's end, and
         # frames, drawn at chunk ends, keep to FRAME_HZ. Not shorter, as each `run` has a
         # fixed cost (~80 µs, mostly its scan of MuJoCo's warnings): flat out, one-tick
-        # chunks made it 2 % of the sim's time. Paced, never longer than a control period.
+        # chunks made it 2 % of the sim's time. Flat out, not held to a control period
+        # either: with a tip camera rendering in the ticks the sim runs at ~1.5-4× real time,
+        # and below 1.5× a 50 ms tick takes longer than a frame (at 1×, 20 frames/s).
+        # Paced, never longer than a control period.
         period = self._session.control_period
         if self.speed is None:
-            self._run_chunk(max(self._rate / (2 * FRAME_HZ), period))
+            self._run_chunk(self._rate / (2 * FRAME_HZ))
         else:
             self._run_chunk(min(self.speed / (2 * FRAME_HZ), period))
 
@@ -316,15 +347,30 @@ class Viewer:
         else:
             self._publish()
 
+    def _watch(self, session: Session) -> None:
+        """Show the session's tip camera, from its newest frame on."""
+        if self._frames is not None:
+            self._frames.listener = None  # the last session's loop: it runs no more
+        self._frames = latest_frames(session.loop)
+        if self._frames is not None:
+            self._frames.frame = None
+            self._frames.listener = self._show_frame
+
     def _reset(self) -> None:
         self._session.loop.reset()
+        if self._frames is not None:
+            self._frames.frame = None  # a frame from later than the reset
         self._metrics = None
         self._finished.clear()
         self._anchor()
         self._publish()
 
     def _load(self, session: Session, running: bool) -> None:
+        # The old session's renderer is current here if it rendered: let go of it, so that
+        # whichever thread frees it can take it.
+        release_gl_context()
         self._session = session
+        self._watch(session)
         self._generation += 1
         self._running = running
         self._metrics = None
@@ -389,7 +435,14 @@ class Viewer:
             health=loop.health.as_dict(),
             metrics=self._metrics,
             stopped=loop.health.stopped,
+            camera=self._camera_now(),
         )
+
+    def _camera_now(self) -> CameraView | None:
+        if self._frames is None:
+            return None
+        plant = self._session.loop.plant
+        return camera_view(plant.data, camera_id(plant.model), self._frames.frame)
 
     def _record(self, samples: Sequence[Sample]) -> Sequence[Sample]:
         """What a snapshot may hold of the loop's samples: an append-only list as it is, a
@@ -423,6 +476,7 @@ class Viewer:
                 s.design.magnets.outer_radius,
                 mount_position(chain, s.scenario.configuration),
                 s.desired,
+                camera_shape(s.loop),
             )
             self._slow_at = -math.inf  # the new tube's ghost and trace at once
         now = time.perf_counter()
@@ -438,7 +492,19 @@ class Viewer:
                 tips = [s.truth.tip_position for s in recorded] or [snap.truth.tip_position]
                 self._overlays = overlays(snap.estimate, np.array(tips))
                 self._overlaid, self._traced = snap.estimate, (snap.samples, snap.count)
-        self.scene.draw(snap.truth, snap.bodies, self._overlays)
+        self.scene.draw(snap.truth, snap.bodies, self._overlays, snap.camera)
+
+    def _show_frame(self, frame: CameraFrame) -> None:
+        """A new tip-camera frame (the sim thread, inside the tick): into the panel, on a
+        FRAME_HZ grid as the scene's frames are (viser encodes it as JPEG here, ~0.3-0.5 ms at
+        200×200: on the viewer's one CPU another thread would cost the sim the same)."""
+        now = time.perf_counter()
+        if self._image is None or now < self._image_due:
+            return
+        self._image.image = frame.image
+        self.image_updates.append(now)
+        due = self._image_due + 1.0 / FRAME_HZ
+        self._image_due = due if due > now else now + 1.0 / FRAME_HZ
 
 
 def overlays(estimate: Estimate | None, trace: np.ndarray) -> Overlays:

@@ -25,8 +25,17 @@ from twin.model.mjcf import Configuration, mount_rotation
 from twin.plant.plant import ON_STOP
 from twin.scenario.metrics import errors
 from twin.scenario.schema import Scenario
+from twin.sensors.camera import TIP_CAMERA
 from twin.viewer import geometry as g
-from twin.viewer.session import FREE_FIELD_MT, FREE_STEERING, free_steering, from_scenario
+from twin.viewer.affinity import threads_on_every_cpu
+from twin.viewer.camera import tip_camera
+from twin.viewer.session import (
+    FREE_FIELD_MT,
+    FREE_STEERING,
+    Session,
+    free_steering,
+    from_scenario,
+)
 
 if TYPE_CHECKING:
     from twin.viewer.app import Snapshot, Viewer
@@ -43,7 +52,11 @@ PLOT_SAMPLES = 300
 HANDLE_POSITION = (0.05, 0.035, -0.03)  # low and right in the first view, clear of the tube
 HANDLE_SCALE = 0.03
 AXIS_COLOURS = ("#d9534f", "#3c9d3c", "#3b6fd8")
-TIP_CAMERA_SIZE = (120, 160)  # placeholder until the tip camera renders into it
+TIP_CAMERA_SIZE = (120, 160)  # the placeholder's, until a tip camera's first frame
+NO_TIP_CAMERA = (
+    "no tip camera in this session: a scenario with [tip_camera] shows its live image here"
+    " (free steering has none: its render would cost the sim most of its speed flat out)"
+)
 NO_METRICS = "Run a scenario to its end to see its metrics."
 LEGEND = "\n\n".join(
     [
@@ -127,8 +140,11 @@ class Controls:
             )
             self.current_plot = _plot(gui, "coil currents (A)", ("I1", "I2", "I3"))
         with gui.add_folder("Tip camera"):
+            # Replaced with each new frame by the sim thread's drawing (`Viewer._show_frame`).
             self.tip_camera = gui.add_image(
-                np.full((*TIP_CAMERA_SIZE, 3), 40, np.uint8), label="tip camera (not yet rendered)"
+                np.full((*TIP_CAMERA_SIZE, 3), 40, np.uint8),
+                label=camera_label(session),
+                format="jpeg",
             )
         self.handle = viewer.server.scene.add_transform_controls(
             "/field_handle",
@@ -225,7 +241,8 @@ class Controls:
             scenario = self.scenarios[name]
             self.scenario.disabled = True  # building takes seconds (closed loop: calibration)
             try:
-                session = from_scenario(scenario)
+                with threads_on_every_cpu():  # software GL's threads, if it starts them now
+                    session = from_scenario(scenario)
             finally:
                 self.scenario.disabled = False
             set_value(self.manipulator, scenario.manipulator)
@@ -245,6 +262,9 @@ class Controls:
         for slider in (self.tilt, self.azimuth, self.magnitude):
             slider.disabled = not free
         self.handle.visible = free
+        label = camera_label(snap.session)
+        if self.tip_camera.label != label:
+            self.tip_camera.label = label
         self.status.content = status_text(snap)
         self.metrics.content = metrics_text(snap.metrics) if snap.metrics else NO_METRICS
         self.sample.max = max(snap.count - 1, 1)
@@ -261,6 +281,15 @@ class Controls:
         self.tip_plot.data = (t, *tip.T)
         self.error_plot.data = (t, *(tip_error.T * 1e3), shape_error * 1e3)
         self.current_plot.data = (t, *currents.T)
+
+
+def camera_label(session: Session) -> str:
+    """What the tip camera's image is: the camera's size and rate, or why there is none."""
+    camera = tip_camera(session.loop)
+    if camera is None:
+        return NO_TIP_CAMERA
+    rate = session.loop.rates[TIP_CAMERA.name]
+    return f"tip camera: {camera.config.width}×{camera.config.height} px at {rate:.3g} Hz"
 
 
 def status_text(snap: Snapshot) -> str:

@@ -1,7 +1,8 @@
 """The 3D scene: the coil system and its workspace (drawn once), the compiled model's own
 geoms (the mount, the stage, phantoms: `ModelDrawing`), and over them the tube and its
 magnets, coloured by how near each flexure is to its stop, the model's ghost, the fibre's and
-the fused shapes, the tip's trace and the field at the tip (posed every frame).
+the fused shapes, the tip's trace, the field at the tip and the tip camera's frustum (posed
+every frame).
 
 It knows nothing of the loop: `show_tube` takes the model and geometry of one session and
 `draw` one state, so any plant state (live or recorded) can be shown.
@@ -20,6 +21,7 @@ from twin.model import names
 from twin.model.chain import Chain
 from twin.plant import PlantState
 from twin.viewer import geometry as g
+from twin.viewer.camera import CameraView
 from twin.viewer.model import BodyPoses, ModelDrawing
 
 # Looking at a point right of the centre puts the workspace left of the GUI panel.
@@ -45,6 +47,9 @@ DESIRED = (255, 150, 30)
 FBG = (25, 25, 25)  # apart from every coil and overlay colour
 FUSED = (250, 215, 40)
 SHAPE_WIDTH = 4e-4  # the FBG's and the fused shape's lines
+FRUSTUM = (0, 140, 120)
+FRUSTUM_SCALE = 4e-3  # m: a few tube diameters, seen beside the tip at the first view's zoom
+FRUSTUM_WIDTH = 1.5e-4
 
 
 @dataclass(frozen=True)
@@ -137,9 +142,11 @@ class Scene:
         magnet_radius: float,
         model_base: np.ndarray,
         desired: np.ndarray | None,
+        camera: tuple[float, float] | None = None,
     ) -> None:
         """(Re)build the nodes for one session's compiled model and chain; same names replace
-        the old ones."""
+        the old ones. `camera`: the tip camera's (vertical field of view in rad, aspect), if
+        the session has one."""
         scene = self.server.scene
         tube = [model.body(names.link(j)).id for j in range(len(chain.links))]
         tube += [model.body(names.magnet(k)).id for k in range(chain.magnet_count)]
@@ -209,12 +216,34 @@ class Scene:
             scene.add_line_segments("/tube/desired", g.polyline(desired), DESIRED, thickness=4e-4)
         elif scene.get_handle_by_name("/tube/desired") is not None:
             scene.remove_by_name("/tube/desired")
+        self.frustum: viser.CameraFrustumHandle | None = None
+        if camera is not None:
+            self.frustum = scene.add_camera_frustum(
+                "/tube/tip_camera",
+                fov=camera[0],
+                aspect=camera[1],
+                scale=FRUSTUM_SCALE,
+                thickness=FRUSTUM_WIDTH,
+                color=FRUSTUM,
+                cast_shadow=False,
+                receive_shadow=False,
+                visible=False,  # until the first snapshot poses it
+            )
+        elif scene.get_handle_by_name("/tube/tip_camera") is not None:
+            scene.remove_by_name("/tube/tip_camera")
         self._drawn: Overlays | None = None
         self.generation = generation
 
-    def draw(self, truth: PlantState, bodies: BodyPoses, overlays: Overlays) -> None:
+    def draw(
+        self,
+        truth: PlantState,
+        bodies: BodyPoses,
+        overlays: Overlays,
+        camera: CameraView | None = None,
+    ) -> None:
         """Pose every moving node for one state (the tube from `truth`, the model's other
-        moving bodies, if any, from `bodies`), and the overlays if they are new."""
+        moving bodies, if any, from `bodies`, the tip camera's frustum from `camera`), and
+        the overlays if they are new."""
         wxyzs = truth.link_quaternions
         m = len(truth.magnet_positions)
         # The magnets' frames are the last link's: their centres lie on its axis.
@@ -236,6 +265,11 @@ class Scene:
                 self._drawn = overlays
             if self.model is not None:
                 self.model.draw(bodies)
+            if self.frustum is not None and camera is not None:
+                self.frustum.position = camera.position
+                self.frustum.wxyz = camera.wxyz
+                if not self.frustum.visible:
+                    self.frustum.visible = True
 
     def _draw_overlays(self, overlays: Overlays) -> None:
         if overlays.model is not None:

@@ -18,6 +18,7 @@ from twin.model.mjcf import Configuration, mount_rotation
 from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
 from twin.scenario.schema import MAX_DURATION_S, Scenario, Schedule, Trajectory, load_scenario
+from twin.viewer.camera import release_gl_context
 
 FREE_STEERING = "free steering"
 FREE_MANIPULATOR = "long"
@@ -48,6 +49,10 @@ class Session:
 
 
 def free_steering(manipulator: str, configuration: Configuration) -> Session:
+    """The manual controller on the chosen tube, with no tip camera: rendered inside the
+    ticks at 30 Hz of sim time, it would cost the sim most of its speed flat out (~10 ms a
+    frame in software GL: 92 % in the navigation scene, `twin bench camera`); a scenario with
+    `[tip_camera]` shows it."""
     axis = mount_rotation(configuration)[:, 0]
     field_mT = FREE_FIELD_MT * axis
     scenario = Scenario(
@@ -74,7 +79,10 @@ def free_window(scenario: Scenario) -> int:
 
 
 def from_scenario(scenario: Scenario) -> Session:
+    """The scenario's loop as `twin run` builds it; the building thread lets go of the tip
+    camera's GL context, so that the viewer's sim thread can render with it."""
     loop = build_loop(scenario)
+    release_gl_context()
     programme = loop.controller
     desired = None
     if isinstance(programme, TrajectoryProgramme):
