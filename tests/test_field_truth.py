@@ -167,10 +167,12 @@ def test_compiled_loop_field_matches_magpylib_everywhere(coils) -> None:
         np.testing.assert_allclose(filament_field(points, f), expected, rtol=1e-9, atol=atol)
 
 
-def test_truth_gradient_is_the_central_difference_of_magpylib(coils, truth) -> None:
-    """field_and_gradient keeps its definition: B at p and (B(p + h e_j) − B(p − h e_j))/2h."""
-    from twin.field.biot_savart import GRADIENT_STEP as h
-
+def test_truth_gradient_is_a_fine_central_difference_of_magpylib(coils, truth) -> None:
+    """field_and_gradient differentiates the loop formula itself (forward in z, then the
+    curl- and divergence-free identities): it equals a fine central difference of
+    magpylib's field, (B(p + h e_j) − B(p − h e_j))/2h with h = 1 µm (truncation ~(h/d)²/6
+    ~ 1e-10 and round-off ~ε·d/h ~ 1e-11 relative), on and near the axes included."""
+    h = 1e-6
     points = _awkward_points()[::5]
     currents = np.array([14.0, -9.0, 17.0])
     filaments = [pair_filaments(p, coils.loops_axial, coils.loops_radial) for p in coils.pairs]
@@ -184,3 +186,18 @@ def test_truth_gradient_is_the_central_difference_of_magpylib(coils, truth) -> N
         [(field(points + h * e) - field(points - h * e)) / (2 * h) for e in np.eye(3)], axis=2
     )
     np.testing.assert_allclose(g, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+
+
+def test_truth_gradient_is_exact_on_the_axes_and_at_the_centre(coils, truth) -> None:
+    """On a pair's axis the across-axis terms meet their limit (u⊗u/ρ² has none there):
+    the gradient is continuous onto the axis and still curl- and divergence-free."""
+    currents = np.array([14.0, -9.0, 17.0])
+    on = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.02], [0.02, 0.0, 0.0], [0.0, -0.02, 0.0]])
+    near = on + 1e-9 * np.array([1.0, -1.0, 1.0]) / np.sqrt(3)
+    _, g_on = truth.field_and_gradient(on, currents)
+    _, g_near = truth.field_and_gradient(near, currents)
+    scale = np.abs(g_on).max()
+    assert np.isfinite(g_on).all()
+    assert np.abs(g_on - g_near).max() < 1e-6 * scale
+    assert np.abs(np.trace(g_on, axis1=1, axis2=2)).max() < 1e-9 * scale
+    assert np.abs(g_on - g_on.transpose(0, 2, 1)).max() < 1e-9 * scale

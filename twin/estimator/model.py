@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.field import FieldSource
+from twin.field import FieldSource, FittedField
 from twin.loop import Estimate, Readings
-from twin.quasistatic import Equilibrium, QuasiStaticModel
+from twin.quasistatic import Equilibrium, Field, PolynomialField, QuasiStaticModel
 
 
 class ModelEstimator:
@@ -22,8 +22,18 @@ class ModelEstimator:
         self.model.reset()
         self.last = None
 
+    def _field(self, currents: np.ndarray) -> Field:
+        """The field map at these currents as the solver's `Field`: a fitted map as its
+        polynomial tables, which the solver evaluates inside its compiled iterate (the same
+        arithmetic as `FittedField.field_and_gradient`, so the same field to the bit);
+        another map, or a strict one (it checks the workspace), through its Python call."""
+        fm = self.field_map
+        if type(fm) is FittedField and not fm.strict:
+            return PolynomialField.from_tables(fm._links, fm._table, currents)
+        return lambda p: fm.field_and_gradient(p, currents)
+
     def update(self, time: float, measurements: Readings, currents: np.ndarray) -> Estimate:
-        self.last = self.model.solve(lambda p: self.field_map.field_and_gradient(p, currents))
+        self.last = self.model.solve(self._field(currents))
         return Estimate(
             time=time,
             tip_position=self.last.tip_position,

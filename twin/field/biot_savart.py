@@ -7,8 +7,11 @@ field of a circular loop. That formula is M. Ortner et al.'s numerically stable 
 through Bulirsch's complete elliptic integral cel: both components share one AGM-like
 iteration, and near the axis (ρ → 0) nothing is lost to cancellation. It runs compiled
 (numba), so the truth can be the plant's field inside the physics step: the 3×3 filaments of
-every winding at the magnets and the gradient's six stencil points, ~20 µs for two magnets.
-magpylib stays the independent check in the tests.
+every winding at the magnets, with the gradient as the exact derivative of the same formula
+(`_loop_field_dz`: one evaluation carrying ∂/∂z, the other derivatives from the field being
+axisymmetric, curl- and divergence-free), ~7 µs for two magnets where central differences
+(seven evaluations per magnet) took ~25-45. magpylib stays the independent check in the
+tests.
 """
 
 from __future__ import annotations
@@ -23,9 +26,6 @@ import numpy as np
 
 from twin.field.coils import CoilPair, CoilSystem
 
-# Central-difference step for the gradient: truncation ~ (h/d)²/6 and round-off ~ ε·d/h, with
-# d >= 10 mm from the workspace to the nearest turn, are both below 1e-6 relative.
-GRADIENT_STEP = 1e-5
 MU_0 = 1.25663706127e-06  # magpylib's mu_0 (CODATA 2018), so that the two agree to round-off
 CEL_TOLERANCE = 1e-8  # as magpylib's: the iteration converges quadratically past it
 
@@ -98,11 +98,12 @@ class BiotSavartField:
     def field_and_gradient(
         self, points: np.ndarray, currents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """B (n, 3) and dBdp (n, 3, 3), dBdp[k, i, j] = ∂B_i/∂p_j by central differences
-        with step `GRADIENT_STEP`: (B(p + h e_j) − B(p − h e_j)) / 2h."""
+        """B (n, 3) and dBdp (n, 3, 3), dBdp[k, i, j] = ∂B_i/∂p_j, the exact derivative of
+        the loops' field (`_loop_field_dz`): one evaluation per point, where central
+        differences took seven."""
         p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
         c = np.ascontiguousarray(currents, dtype=float)
-        return _kernels().field_and_gradient(p, c, GRADIENT_STEP, *self._table)
+        return _kernels().field_and_gradient(p, c, *self._table)
 
 
 def _loop_field(radius: float, r: float, z: float, turns: float) -> tuple[float, float]:
@@ -185,37 +186,163 @@ def _unit_field_kernel(
     return beta
 
 
+def _loop_field_dz(
+    radius: float, r: float, z: float, turns: float
+) -> tuple[float, float, float, float]:
+    """(H_r / ρ, H_z) in A/m² and A/m of one loop as `_loop_field`, and their derivatives
+    along the axis, ∂/∂z: the same arithmetic carried forward in z (each quantity with its
+    derivative, as forward-mode automatic differentiation does), so the derivative is that of
+    the formula itself, not a difference quotient. H_r is the factor ρ/a times a regular
+    function; that function is what is returned (finite on the axis, where H_r/ρ has its
+    limit), which the gradient needs as it stands (see `_pair_gradient`)."""
+    r = r / radius
+    z = z / radius
+    z2 = z * z
+    dz2 = 2.0 * z
+    x0 = z2 + (r + 1.0) ** 2
+    inv_x0 = 1.0 / x0
+    d_inv_x0 = -dz2 * inv_x0 * inv_x0
+    k2 = 4.0 * r * inv_x0
+    dk2 = 4.0 * r * d_inv_x0
+    lower = z2 + (r - 1.0) ** 2
+    q2 = lower * inv_x0
+    dq2 = dz2 * inv_x0 + lower * d_inv_x0
+    q = math.sqrt(q2)
+    dq = 0.5 * dq2 / q
+    p = 1.0 + q
+    dp = dq
+    pf = turns / (4.0 * math.pi * radius * math.sqrt(x0) * q2)
+    dpf = -pf * (0.5 * dz2 * inv_x0 + dq2 / q2)
+    four = 4.0 * inv_x0
+    d_four = 4.0 * d_inv_x0
+    # cel* for H_r without its factor ρ/a (k2 = 4ρ/a·inv_x0), and cel** for H_z
+    cc_r = four * 4.0 * z * inv_x0
+    dcc_r = 4.0 * (d_four * z * inv_x0 + four * inv_x0 + four * z * d_inv_x0)
+    inv_p = 1.0 / p
+    d_inv_p = -dp * inv_p * inv_p
+    ss_r = 2.0 * cc_r * q * inv_p
+    dss_r = 2.0 * ((dcc_r * q + cc_r * dq) * inv_p + cc_r * q * d_inv_p)
+    k4 = k2 * k2
+    dk4 = 2.0 * k2 * dk2
+    cc_z = k4 - (q2 + 1.0) * four
+    dcc_z = dk4 - (dq2 * four + (q2 + 1.0) * d_four)
+    inner = k4 * inv_p - four * p
+    d_inner = dk4 * inv_p + k4 * d_inv_p - (d_four * p + four * dp)
+    ss_z = 2.0 * q * inner
+    dss_z = 2.0 * (dq * inner + q * d_inner)
+    qc, g, em, kk = q, 1.0, p, q
+    dqc, dg, dem, dkk = dq, 0.0, dp, dq
+    while abs(g - qc) > g * CEL_TOLERANCE:
+        root = math.sqrt(kk)
+        qc = 2.0 * root
+        dqc = dkk / root
+        kk, dkk = em * qc, dem * qc + em * dqc
+        inv_p = 1.0 / p
+        d_inv_p = -dp * inv_p * inv_p
+        g = kk * inv_p
+        dg = dkk * inv_p + kk * d_inv_p
+        cc_r, ss_r, dcc_r, dss_r = (
+            cc_r + ss_r * inv_p,
+            2.0 * (ss_r + cc_r * g),
+            dcc_r + dss_r * inv_p + ss_r * d_inv_p,
+            2.0 * (dss_r + dcc_r * g + cc_r * dg),
+        )
+        cc_z, ss_z, dcc_z, dss_z = (
+            cc_z + ss_z * inv_p,
+            2.0 * (ss_z + cc_z * g),
+            dcc_z + dss_z * inv_p + ss_z * d_inv_p,
+            2.0 * (dss_z + dcc_z * g + cc_z * dg),
+        )
+        p, dp = p + g, dp + dg
+        g, dg = em, dem
+        em, dem = em + qc, dem + dqc
+    denominator = em * (em + p)
+    scale = (math.pi / 2) / denominator
+    d_scale = -scale * (dem * (em + p) + em * (dem + dp)) / denominator
+    sum_r = ss_r + cc_r * em
+    d_sum_r = dss_r + dcc_r * em + cc_r * dem
+    sum_z = ss_z + cc_z * em
+    d_sum_z = dss_z + dcc_z * em + cc_z * dem
+    inv_a = 1.0 / radius
+    h_r = pf * sum_r * scale
+    d_h_r = dpf * sum_r * scale + pf * (d_sum_r * scale + sum_r * d_scale)
+    h_z = -pf * sum_z * scale
+    d_h_z = -(dpf * sum_z * scale + pf * (d_sum_z * scale + sum_z * d_scale))
+    # back from the loop's units: ρ/a·h_r/ρ = h_r/a, and ∂/∂z = (1/a)·∂/∂(z/a)
+    return h_r * inv_a, h_z, d_h_r * inv_a * inv_a, d_h_z * inv_a
+
+
+def _pair_gradient(
+    x: np.ndarray,
+    axis: int,
+    offsets: np.ndarray,
+    radii: np.ndarray,
+    turns: np.ndarray,
+    field: np.ndarray,
+    gradient: np.ndarray,
+) -> None:
+    """B (3,) in T and ∂B_i/∂p_j (3, 3) in T/m of one pair's filaments for 1 A at x.
+
+    The loops' field is axisymmetric, curl- and divergence-free, so its four cylindrical
+    derivatives follow from the two along the axis: ∂B_ρ/∂z = ∂B_z/∂ρ and
+    ∂B_ρ/∂ρ = −∂B_z/∂z − B_ρ/ρ. With u the position across the axis, B_u = (B_ρ/ρ)·u, so
+    ∂B_u/∂u = (B_ρ/ρ)·1 − (u⊗u/ρ²)(∂B_z/∂z + 2B_ρ/ρ), ∂B_u/∂z = u·∂(B_ρ/ρ)/∂z = ∂B_z/∂u:
+    finite and free of cancellation up to the axis, where u⊗u/ρ² (bounded by 1) multiplies
+    a bracket that tends to 0."""
+    r2 = 0.0
+    for k in range(3):
+        if k != axis:
+            r2 += x[k] * x[k]
+    r = math.sqrt(r2)
+    along = x[axis]
+    g, h_z, dg, dh_z = 0.0, 0.0, 0.0, 0.0
+    for m in range(offsets.shape[0]):
+        a, b, c, d = _loop_field_dz(radii[m], r, along - offsets[m], turns[m])
+        g += a
+        h_z += b
+        dg += c
+        dh_z += d
+    g *= MU_0
+    h_z *= MU_0
+    dg *= MU_0
+    dh_z *= MU_0
+    bracket = (dh_z + 2.0 * g) / r2 if r2 > 0 else 0.0
+    for i in range(3):
+        if i == axis:
+            field[i] = h_z
+            for j in range(3):
+                gradient[i, j] = dh_z if j == axis else x[j] * dg
+        else:
+            field[i] = g * x[i]
+            for j in range(3):
+                if j == axis:
+                    gradient[i, j] = x[i] * dg
+                else:
+                    gradient[i, j] = (g if i == j else 0.0) - x[i] * x[j] * bracket
+
+
 def _field_and_gradient_kernel(
     points: np.ndarray,
     currents: np.ndarray,
-    step: float,
     axes: np.ndarray,
     offsets: np.ndarray,
     radii: np.ndarray,
     turns: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """B (n, 3) for the currents, and its central-difference gradient (n, 3, 3)."""
+    """B (n, 3) for the currents, and its exact gradient (n, 3, 3)."""
     n, pairs = points.shape[0], axes.shape[0]
-    field = np.empty((n, 3))
-    gradient = np.empty((n, 3, 3))
-    x = np.empty(3)
-    beta = np.empty((3, pairs))
-    b = np.empty((7, 3))  # at p, p + h e_j (j = 0, 1, 2), p − h e_j
+    field = np.zeros((n, 3))
+    gradient = np.zeros((n, 3, 3))
+    b = np.empty(3)
+    db = np.empty((3, 3))
     for i in range(n):
-        for s in range(7):
-            x[:] = points[i]
-            if s > 0:
-                x[(s - 1) % 3] += step if s < 4 else -step
-            _point_field(x, axes, offsets, radii, turns, beta)
+        for j in range(pairs):
+            _pair_gradient(points[i], axes[j], offsets[j], radii[j], turns[j], b, db)
+            current = currents[j]
             for k in range(3):
-                total = 0.0
-                for j in range(pairs):
-                    total += beta[k, j] * currents[j]
-                b[s, k] = total
-        for k in range(3):
-            field[i, k] = b[0, k]
-            for j in range(3):
-                gradient[i, k, j] = (b[1 + j, k] - b[4 + j, k]) / (2 * step)
+                field[i, k] += b[k] * current
+                for m in range(3):
+                    gradient[i, k, m] += db[k, m] * current
     return field, gradient
 
 
@@ -234,6 +361,6 @@ def _kernels() -> _Kernels:
     # The kernels call the helpers by their global names, so those must be compiled first;
     # they stay callable from Python (as the tests call `_loop_field`).
     module = globals()
-    for name in ("_loop_field", "_pair_field", "_point_field"):
+    for name in ("_loop_field", "_pair_field", "_point_field", "_loop_field_dz", "_pair_gradient"):
         module[name] = jit(module[name])
     return _Kernels(jit(_unit_field_kernel), jit(_field_and_gradient_kernel))

@@ -7,6 +7,9 @@ then calls `magnet_wrench` and applies the result to each magnet's own body.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+
 import numpy as np
 
 from twin.errors import TwinError
@@ -47,3 +50,36 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a.take(_NEXT, axis=1) * b.take(_PREV, axis=1) - a.take(_PREV, axis=1) * b.take(
         _NEXT, axis=1
     )
+
+
+def _apply_kernel(
+    first: int,
+    moment: float,
+    xmat: np.ndarray,
+    B: np.ndarray,
+    dBdp: np.ndarray,
+    xfrc_applied: np.ndarray,
+) -> None:
+    """`magnet_wrench` for the magnet bodies first, first + 1, …, written into MuJoCo's
+    (nbody, 6) xfrc_applied in place: μ_k = moment·(body x axis, column 0 of xmat), then
+    F = (∂B/∂p)·μ and τ = μ × B, summed in the same order as `magnet_wrench`."""
+    for k in range(B.shape[0]):
+        body = first + k
+        m0 = moment * xmat[body, 0]
+        m1 = moment * xmat[body, 3]
+        m2 = moment * xmat[body, 6]
+        out = xfrc_applied[body]
+        for i in range(3):
+            out[i] = dBdp[k, i, 0] * m0 + dBdp[k, i, 1] * m1 + dBdp[k, i, 2] * m2
+        out[3] = m1 * B[k, 2] - m2 * B[k, 1]
+        out[4] = m2 * B[k, 0] - m0 * B[k, 2]
+        out[5] = m0 * B[k, 1] - m1 * B[k, 0]
+
+
+@functools.cache
+def apply_kernel() -> Callable[[int, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]:
+    """The plant's per-step wrench, compiled on first use (as `twin.field.fitted._kernels`):
+    `apply_kernel()(first, moment, data.xmat, B, dBdp, data.xfrc_applied)`."""
+    import numba
+
+    return numba.njit(cache=True)(_apply_kernel)

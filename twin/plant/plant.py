@@ -3,12 +3,14 @@ the magnets' current poses and applied as a wrench (τ = μ × B, F = (μ·∇)B
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from twin.field import FieldSource, check_moments, magnet_wrench
+from twin.field import FieldSource, check_moments
+from twin.field.wrench import apply_kernel
 from twin.model import names
 from twin.model.chain import Chain
 
@@ -96,10 +98,26 @@ class Plant:
         self.worst_wall_depth = 0.0  # m, deepest penetration on any physics step since reset
         self._kinematic_qpos = self.data.qpos.copy()
         self._field_at_tip = np.zeros(3)
+        self._first_magnet = first
+        self._apply = apply_kernel()
+        self._bind()
         # Start from rest: a tube released straight would fall onto its stops and bounce.
         self._rest_shape = model.qpos0[self._tube_qpos] if rest_shape is None else rest_shape
         self.reset()
         check_moments(self._moment * self.data.xmat[self._magnets, 0::3])
+
+    def _bind(self) -> None:
+        """The mjData arrays `step` reads and writes every physics step (views into the
+        buffers MuJoCo allocated with `data`, which live as long as it does)."""
+        data = self._bound = self.data
+        self._xpos = data.xpos
+        self._xmat = data.xmat
+        self._xfrc = data.xfrc_applied
+        self._qpos = data.qpos
+        self._site_xpos = data.site_xpos
+        self._site_xmat = data.site_xmat
+        self._xquat = data.xquat
+        self._sensordata = data.sensordata
 
     @property
     def has_stage(self) -> bool:
@@ -118,27 +136,29 @@ class Plant:
 
     def step(self) -> None:
         # mj_step1 brings the magnets' poses up to date before the wrench is computed.
-        mujoco.mj_step1(self.model, self.data)
-        positions = self.data.xpos[self._magnets]
-        axes = self.data.xmat[self._magnets, 0::3]  # body x axis = dipole direction
-        B, dBdp = self.field.field_and_gradient(positions, self.currents)
-        forces, torques = magnet_wrench(B, dBdp, self._moment * axes)
-        self.data.xfrc_applied[self._magnets, :3] = forces
-        self.data.xfrc_applied[self._magnets, 3:] = torques
+        model, data = self.model, self.data
+        mujoco.mj_step1(model, data)
+        if data is not self._bound:  # someone gave the plant a new MjData
+            self._bind()
+        # The poses are read and the wrench written through arrays bound once (`_bind`): each
+        # `data.xpos` builds a new view, and fancy indexing copies.
+        B, dBdp = self.field.field_and_gradient(self._xpos[self._magnets], self.currents)
+        self._apply(self._first_magnet, self._moment, self._xmat, B, dBdp, self._xfrc)
         self._field_at_tip = B[0]
         if self._stage_ctrl is not None:
-            setpoint = self.data.ctrl[self._stage_ctrl]
+            setpoint = data.ctrl[self._stage_ctrl]
             reach = self.stage.max_speed * self.timestep
-            self.data.ctrl[self._stage_ctrl] = setpoint + min(
+            data.ctrl[self._stage_ctrl] = setpoint + min(
                 max(self.stage_target - setpoint, -reach), reach
             )
         # mj_step2 integrates qpos; the kinematics in data (xpos, sites, cameras) stay those
         # of the qpos before it: that is the qpos a state read now describes.
-        self._kinematic_qpos[:] = self.data.qpos
-        mujoco.mj_step2(self.model, self.data)
+        self._kinematic_qpos[:] = self._qpos
+        mujoco.mj_step2(model, data)
         if self._wall_depth is not None:  # the contact sensors are evaluated in mj_step2
-            depth = -float(self.data.sensordata[self._wall_depth][0])
-            self.worst_wall_depth = max(self.worst_wall_depth, depth)
+            depth = -float(data.sensordata[self._wall_depth][0])
+            if depth > self.worst_wall_depth:
+                self.worst_wall_depth = depth
 
     def reset(self) -> None:
         """Put the tube at rest with the coils off, at time 0.
@@ -163,34 +183,39 @@ class Plant:
         self.worst_wall_depth = 0.0
 
     def state(self) -> PlantState:
-        primary = self.data.qpos[self._primary_qpos].copy()
+        data = self.data
+        if data is not self._bound:
+            self._bind()
+        # Through the arrays bound once (each `data.X` builds a new view); every field is
+        # still its own copy, as a snapshot must be.
+        qpos, xpos, site_xpos, sensordata = self._qpos, self._xpos, self._site_xpos, None
+        primary = qpos[self._primary_qpos]  # fancy indexing: already a copy
+        if self._wall_force is not None or self._wall_depth is not None:
+            sensordata = self._sensordata
+        wall_force = 0.0
+        if sensordata is not None and self._wall_force is not None:
+            force = sensordata[self._wall_force][1:]
+            wall_force = math.sqrt(force.dot(force))  # np.linalg.norm's own arithmetic
+        wall_depth = 0.0
+        if sensordata is not None and self._wall_depth is not None:
+            wall_depth = max(0.0, -float(sensordata[self._wall_depth][0]))
         return PlantState(
-            time=float(self.data.time),
+            time=float(data.time),
             currents=self.currents.copy(),
-            segment_positions=self.data.site_xpos[self._segments].copy(),
-            tip_position=self.data.site_xpos[self._tip].copy(),
-            tip_rotation=self.data.site_xmat[self._tip].reshape(3, 3).copy(),
-            magnet_positions=self.data.xpos[self._magnets].copy(),
+            segment_positions=site_xpos[self._segments],
+            tip_position=site_xpos[self._tip].copy(),
+            tip_rotation=self._site_xmat[self._tip].reshape(3, 3).copy(),
+            magnet_positions=xpos[self._magnets].copy(),
             field_at_tip=self._field_at_tip.copy(),
             primary_angles=primary,
-            stop_ratio=float(np.max(np.abs(primary)) / self._limit),
-            link_positions=self.data.xpos[self._links].copy(),
-            link_rotations=self.data.xmat[self._links].reshape(-1, 3, 3).copy(),
-            link_quaternions=self.data.xquat[self._links].copy(),
+            stop_ratio=float(np.abs(primary).max() / self._limit),
+            link_positions=xpos[self._links],
+            link_rotations=self._xmat[self._links].reshape(-1, 3, 3),
+            link_quaternions=self._xquat[self._links],
             qpos=self._kinematic_qpos.copy(),
-            stage_position=(
-                float(self.data.qpos[self._stage_qpos]) if self._stage_qpos is not None else 0.0
-            ),
-            wall_force=(
-                float(np.linalg.norm(self.data.sensordata[self._wall_force][1:]))
-                if self._wall_force is not None
-                else 0.0
-            ),
-            wall_depth=(
-                max(0.0, -float(self.data.sensordata[self._wall_depth][0]))
-                if self._wall_depth is not None
-                else 0.0
-            ),
+            stage_position=(float(qpos[self._stage_qpos]) if self._stage_qpos is not None else 0.0),
+            wall_force=wall_force,
+            wall_depth=wall_depth,
         )
 
     def warnings(self) -> dict[str, int]:

@@ -5,7 +5,7 @@ the tube under gravity and a magnetic field with the flexures' motion limits.
 """
 
 from twin.quasistatic.equilibrium import Equilibrium, Field, QuasiStaticModel
-from twin.quasistatic.fields import linear_field, uniform_field
+from twin.quasistatic.fields import PolynomialField, linear_field, uniform_field
 from twin.quasistatic.kinematics import Frames, Kinematics, build_kinematics, forward
 
 __all__ = [
@@ -13,6 +13,7 @@ __all__ = [
     "Field",
     "Frames",
     "Kinematics",
+    "PolynomialField",
     "QuasiStaticModel",
     "build_kinematics",
     "forward",

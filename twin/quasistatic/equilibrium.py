@@ -44,13 +44,12 @@ from scipy.linalg.lapack import dpotrf, dpotrs
 from twin.errors import TwinError
 from twin.model.chain import Chain, Fidelity
 from twin.model.mjcf import Configuration
+from twin.quasistatic.fields import PolynomialField
 from twin.quasistatic.kernels import kernels
 from twin.quasistatic.kinematics import (
     Frames,
     Kinematics,
     build_kinematics,
-    segment_positions,
-    tip_position,
 )
 
 # field(points (n, 3)) -> (B (n, 3) in T, dBdp (n, 3, 3) in T/m with dBdp[k, i, j] = ∂B_i/∂p_j)
@@ -130,6 +129,8 @@ class QuasiStaticModel:
         self._bound = kin.limit  # inf where a coordinate has no stop
         self._stop_scale = float(kin.limit[kin.primary].min())
         self._all = np.arange(kin.n_dof)
+        self._primary = np.flatnonzero(kin.primary)
+        self._primary_limit = kin.limit[self._primary]
         self._warm = np.zeros(kin.n_dof)
         self._solved = False  # whether `_warm` is a solution (not the straight tube, not q0)
         self._previous: np.ndarray | None = None  # the solution before `_warm`, if any
@@ -173,6 +174,41 @@ class QuasiStaticModel:
         """
         kin = self.kin
         compiled = kernels()
+        if type(field) is PolynomialField:  # the whole iterate in one compiled call
+            (
+                rotation,
+                origin,
+                axis,
+                com,
+                magnet,
+                moment,
+                B,
+                dBdp,
+                energy,
+                gradient,
+                lever,
+                torque,
+                finite,
+            ) = compiled.evaluate(
+                q,
+                kin.dof_joint,
+                kin.dof_slot,
+                kin.base_rotation,
+                kin.base_position,
+                kin.reach,
+                kin.link_com,
+                kin.magnet_offset,
+                kin.stiffness,
+                self._link_weight,
+                self._magnet_weight,
+                self._moment,
+                field.links,
+                field.table,
+            )
+            if not finite:
+                raise _not_finite(magnet)
+            frames = Frames(rotation, origin[1:], axis, com, magnet, rotation[-1, :, 0])
+            return _State(q, frames, moment, B, dBdp, energy, gradient, lever, torque)
         rotation, origin, axis, com, magnet = compiled.frames(
             q,
             kin.dof_joint,
@@ -334,17 +370,24 @@ class QuasiStaticModel:
         self, state: _State, converged: bool, iterations: int, residual: float
     ) -> Equilibrium:
         kin, frames = self.kin, state.frames
-        primary_q = state.q[kin.primary]
-        limit = kin.limit[kin.primary]
-        on_stop = np.where(np.abs(primary_q) >= limit * (1 - 1e-9), np.sign(primary_q), 0)
+        # `kinematics.segment_positions` and `tip_position`, and the stops, in one call
+        on_stop, segments, tip = kernels().result(
+            state.q,
+            self._primary,
+            self._primary_limit,
+            frames.rotation,
+            frames.joint,
+            kin.pitch,
+            kin.tip_offset,
+        )
         return Equilibrium(
             q=state.q.copy(),
             joint_positions=frames.joint,
-            segment_positions=segment_positions(kin, frames),
-            tip_position=tip_position(kin, frames),
+            segment_positions=segments,
+            tip_position=tip,
             tip_rotation=frames.tip_rotation,
             magnet_positions=frames.magnet,
-            on_stop=on_stop.astype(int),
+            on_stop=on_stop,
             converged=converged,
             iterations=iterations,
             kkt_residual=residual,
@@ -383,5 +426,9 @@ def _evaluate_field(field: Field, points: np.ndarray) -> tuple[np.ndarray, np.nd
             f"expected ({n}, 3) and ({n}, 3, 3)"
         )
     if not kernels().finite(B, dBdp):
-        raise TwinError(f"field returned a non-finite value at the magnets {points.tolist()}")
+        raise _not_finite(points)
     return B, dBdp
+
+
+def _not_finite(points: np.ndarray) -> TwinError:
+    return TwinError(f"field returned a non-finite value at the magnets {points.tolist()}")

@@ -5,10 +5,15 @@ The coil model (`twin.field`) provides the same callable shape for the real PaCM
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from twin.errors import TwinError
-from twin.quasistatic.equilibrium import Field
+from twin.quasistatic.kernels import kernels
+
+if TYPE_CHECKING:  # equilibrium imports this module
+    from twin.quasistatic.equilibrium import Field
 
 
 def uniform_field(B: np.ndarray) -> Field:
@@ -34,3 +39,36 @@ def linear_field(B0: np.ndarray, G: np.ndarray) -> Field:
         return B0 + points @ G.T, np.broadcast_to(G, (len(points), 3, 3))
 
     return field
+
+
+class PolynomialField:
+    """B and ∂B/∂p as polynomials in the position: a `Field` whose coefficients the solver
+    reads itself, evaluating them inside its compiled kernel (`kernels._evaluate_kernel`)
+    with the chain and its load, instead of calling back into Python every iterate.
+
+    `links` (K, 2) builds monomial k as monomial links[k, 0] times coordinate links[k, 1];
+    `table` (K, 12) holds B_i in columns 0-2 and ∂B_i/∂p_j in column 3 + 3i + j — the
+    current-weighted form of `twin.field.FittedField`'s tables (`from_tables`).
+    """
+
+    def __init__(self, links: np.ndarray, table: np.ndarray) -> None:
+        self.links = np.ascontiguousarray(links, dtype=np.int64)
+        self.table = np.ascontiguousarray(table, dtype=float)
+        if self.links.ndim != 2 or self.links.shape[1] != 2:
+            raise TwinError(f"links must be (K, 2), got {self.links.shape}")
+        if self.table.shape != (len(self.links), 12):
+            raise TwinError(f"table must be ({len(self.links)}, 12), got {self.table.shape}")
+
+    @classmethod
+    def from_tables(
+        cls, links: np.ndarray, tables: np.ndarray, currents: np.ndarray
+    ) -> PolynomialField:
+        """From per-pair (P, K, 12) tables and the (P,) currents, weighted as the fitted
+        model weights them, so both give the same field to the bit."""
+        t = np.ascontiguousarray(tables, dtype=float)
+        c = np.ascontiguousarray(currents, dtype=float)
+        return cls(links, kernels().weight(t, c))
+
+    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+        return kernels().polynomial(p, self.links, self.table)

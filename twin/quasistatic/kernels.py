@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -358,6 +358,145 @@ def _finite_kernel(B: np.ndarray, dBdp: np.ndarray) -> bool:
     return np.isfinite(B).all() and np.isfinite(dBdp).all()
 
 
+def _weight_kernel(tables: np.ndarray, currents: np.ndarray) -> np.ndarray:
+    """(K, W) Σ_j I_j·tables[j] of per-pair (P, K, W) polynomial tables, in the order
+    `twin.field.fitted` weights them, so the field it gives is the fitted model's to the bit."""
+    pairs, size, width = tables.shape
+    table = np.zeros((size, width))
+    for j in range(pairs):
+        for k in range(size):
+            for m in range(width):
+                table[k, m] += currents[j] * tables[j, k, m]
+    return table
+
+
+def _polynomial_kernel(
+    points: np.ndarray, links: np.ndarray, table: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """B (n, 3) and dBdp (n, 3, 3) of a current-weighted (K, 12) monomial table (B_i in
+    columns 0-2, ∂B_i/∂p_j in 3 + 3i + j) with its (K, 2) parent/axis links: the arithmetic
+    of `twin.field.fitted`'s small-batch kernel, after its weighting."""
+    size, width = table.shape
+    n = points.shape[0]
+    field = np.empty((n, 3))
+    gradient = np.empty((n, 3, 3))
+    monomial = np.empty(size)
+    monomial[0] = 1.0
+    row = np.empty(width)
+    for i in range(n):
+        for k in range(1, size):
+            monomial[k] = monomial[links[k, 0]] * points[i, links[k, 1]]
+        row[:] = 0.0
+        for k in range(size):
+            for m in range(width):
+                row[m] += monomial[k] * table[k, m]
+        for a in range(3):
+            field[i, a] = row[a]
+            for b in range(3):
+                gradient[i, a, b] = row[3 + 3 * a + b]
+    return field, gradient
+
+
+def _evaluate_kernel(
+    q: np.ndarray,
+    dof_joint: np.ndarray,
+    dof_slot: np.ndarray,
+    base_rotation: np.ndarray,
+    base_position: np.ndarray,
+    reach: np.ndarray,
+    link_com: np.ndarray,
+    magnet_offset: np.ndarray,
+    stiffness: np.ndarray,
+    link_weight: np.ndarray,
+    magnet_weight: np.ndarray,
+    dipole: float,
+    links: np.ndarray,
+    table: np.ndarray,
+) -> tuple[
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    float,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    bool,
+]:
+    """One configuration of the solve in one call: `_frames_kernel`, the polynomial field
+    at the magnets (`_polynomial_kernel`) and `_load_kernel`, as `QuasiStaticModel._state`
+    calls them one by one for a Python field. Returns the frames' five arrays, the moment
+    μ (3,), B, dBdp, then the load's four values and whether B and dBdp are finite."""
+    rotation, origin, axis, com, magnet = _frames_kernel(
+        q, dof_joint, dof_slot, base_rotation, base_position, reach, link_com, magnet_offset
+    )
+    B, dBdp = _polynomial_kernel(magnet, links, table)
+    finite = _finite_kernel(B, dBdp)
+    moment = dipole * rotation[-1, :, 0]
+    energy, gradient, lever, torque = _load_kernel(
+        q,
+        stiffness,
+        dof_joint,
+        axis,
+        origin[1:],
+        com,
+        magnet,
+        link_weight,
+        magnet_weight,
+        moment,
+        B,
+        dBdp,
+    )
+    return (
+        rotation,
+        origin,
+        axis,
+        com,
+        magnet,
+        moment,
+        B,
+        dBdp,
+        energy,
+        gradient,
+        lever,
+        torque,
+        finite,
+    )
+
+
+def _result_kernel(
+    q: np.ndarray,
+    primary: np.ndarray,
+    limit: np.ndarray,
+    rotation: np.ndarray,
+    joint: np.ndarray,
+    pitch: float,
+    tip_offset: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A solution's report, as `kinematics.segment_positions` and `tip_position` compute it:
+    on_stop (2N,) int, the segment ends (N, 3) and the tip (3,)."""
+    on_stop = np.zeros(primary.shape[0], dtype=np.int64)
+    for i in range(primary.shape[0]):
+        angle = q[primary[i]]
+        if abs(angle) >= limit[i] * (1 - 1e-9):
+            on_stop[i] = 1 if angle > 0 else (-1 if angle < 0 else 0)
+    n_joints = joint.shape[0]
+    half = 0.5 * pitch
+    segments = np.empty((n_joints // 2, 3))
+    for i in range(n_joints // 2):
+        second = 2 * i + 1
+        for a in range(3):
+            segments[i, a] = joint[second, a] + half * rotation[second + 1, a, 0]
+    tip = np.empty(3)
+    for a in range(3):
+        tip[a] = joint[n_joints - 1, a] + tip_offset * rotation[n_joints, a, 0]
+    return on_stop, segments, tip
+
+
 class _Kernels(NamedTuple):
     frames: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
     load: Callable[..., tuple[float, np.ndarray, np.ndarray, np.ndarray]]
@@ -367,6 +506,10 @@ class _Kernels(NamedTuple):
     active: Callable[..., tuple[np.ndarray, np.ndarray]]
     kkt: Callable[..., float]
     finite: Callable[..., bool]
+    weight: Callable[..., np.ndarray]
+    polynomial: Callable[..., tuple[np.ndarray, np.ndarray]]
+    evaluate: Callable[..., tuple[Any, ...]]
+    result: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 @functools.cache
@@ -377,13 +520,22 @@ def kernels() -> _Kernels:
     import numba
 
     jit = numba.njit(cache=True)
+    # `_evaluate_kernel` calls these by their global names, so they are compiled in place
+    # first; they stay callable from Python.
+    module = globals()
+    for name in ("_frames_kernel", "_load_kernel", "_finite_kernel", "_polynomial_kernel"):
+        module[name] = jit(module[name])
     return _Kernels(
-        jit(_frames_kernel),
-        jit(_load_kernel),
+        module["_frames_kernel"],
+        module["_load_kernel"],
         jit(_factor_kernel),
         jit(_hessian_kernel),
         jit(_solve_kernel),
         jit(_active_kernel),
         jit(_kkt_kernel),
-        jit(_finite_kernel),
+        module["_finite_kernel"],
+        jit(_weight_kernel),
+        module["_polynomial_kernel"],
+        jit(_evaluate_kernel),
+        jit(_result_kernel),
     )
