@@ -123,7 +123,9 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path:
             image = label.locator("xpath=following-sibling::div//img")
             image.scroll_into_view_if_needed()
             first = tip_camera_image(image, tmp_path / "first.png")
-            time.sleep(1.0)
+            pushed = viewer.snapshot.time + 1.0  # 10 mm further in, however slow the machine
+            wait_until(lambda: viewer.snapshot.time > pushed, timeout=60, what="1 s simulated")
+            time.sleep(0.5)  # the newest frame reaches the page
             seen = tip_camera_image(image, TIP_CAMERA_SHOT)
             assert len(np.unique(seen.reshape(-1, 3), axis=0)) > 100, "no camera image shown"
             assert np.abs(seen.astype(int) - first).mean() > 1.0, "the camera image stands still"
@@ -136,7 +138,10 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path:
             row(page, "manipulator").locator("input[role='combobox']").click()
             page.get_by_role("option", name="short", exact=True).click()
             wait_until(lambda: viewer.session.design.name == "short", what="the short tube")
-            wait_until(lambda: drawn(viewer), what="the short tube drawn")
+            wait_until(
+                lambda: viewer.snapshot.session.design.name == "short" and drawn(viewer),
+                what="the short tube drawn",
+            )
             bodies = viewer.server.scene.get_handle_by_name("/tube/bodies")
             assert bodies.batched_positions.shape[0] == 2 * 9 + 1 + 2
 

@@ -162,9 +162,40 @@ def stereo_row() -> dict[str, Any]:
     return row
 
 
+def viewer_row(seconds: float = 4.0) -> dict[str, Any]:
+    """The live image in the viewer's panel, the sim flat out: images shown per wall second,
+    beside the frames the camera made in that time (the panel cannot show more)."""
+    import socket
+
+    from twin.viewer.app import Viewer
+    from twin.viewer.session import from_scenario
+
+    with socket.socket() as probe:  # a free port on this machine's loopback
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    viewer = Viewer(from_scenario(navigation(SIZES[0])), port=port, speed=None)
+    try:
+        time.sleep(1.0)  # past the first frames
+        shown, sim, wall = len(viewer.image_updates), viewer.snapshot.time, time.perf_counter()
+        time.sleep(seconds)
+        elapsed = time.perf_counter() - wall
+        images = (len(viewer.image_updates) - shown) / elapsed
+        made = (viewer.snapshot.time - sim) * viewer.session.loop.rates["tip_camera"] / elapsed
+    finally:
+        viewer.close()
+    return {
+        "camera": "tip (viewer panel)",
+        "width": SIZES[0][0],
+        "height": SIZES[0][1],
+        "viewer_images_per_s": images,
+        "frames_made_per_s": made,
+    }
+
+
 def run(as_json: bool) -> None:
     without = max(real_time_factor(navigation(None)) for _ in range(ROUNDS))
     rows = [tip_row(size, without) for size in SIZES]
+    rows.append(viewer_row())
     rows.append(stereo_row())
     emit(
         f"tip camera cost (navigation scene, {DURATION_S:g} s simulated flat out, best of "

@@ -566,14 +566,14 @@ def serve(scenario_file: Path | None, host: str, port: int) -> None:
         scenario = load_scenario(scenario_file)
         session = from_scenario(scenario)
     viewer = Viewer(session, scenarios, host=host, port=port)
-    typer.echo(f"twin view: open {viewer.url}")
-    if not is_loopback(host):
-        typer.echo(
-            f"warning: bound to {host}: anyone who can reach port {viewer.server.get_port()} "
-            "can steer the simulation",
-            err=True,
-        )
-    try:
+    try:  # from the moment it serves: a Ctrl-C after the URL is printed ends it cleanly
+        typer.echo(f"twin view: open {viewer.url}")
+        if not is_loopback(host):
+            typer.echo(
+                f"warning: bound to {host}: anyone who can reach port "
+                f"{viewer.server.get_port()} can steer the simulation",
+                err=True,
+            )
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
