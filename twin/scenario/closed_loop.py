@@ -26,6 +26,7 @@ from twin.sensors import (
     Calibration,
     FbgSensor,
     Fibre,
+    RenderedStereo,
     ShapeReconstruction,
     StereoVision,
     calibrate,
@@ -51,7 +52,13 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     fbg = FbgSensor(
         parts.plant.chain, Fibre.from_design(parts.design), s.fbg_config(scenario.mismatch.seed)
     )
-    vision = StereoVision(parts.plant.chain, s.vision_config(scenario.mismatch.seed + 1))
+    # the rendered rig is in the scene already (build_parts); the ideal stand-in reads the state
+    rendered = [c for c in parts.cameras if isinstance(c, RenderedStereo)]
+    vision: StereoVision | RenderedStereo = (
+        rendered[0]
+        if rendered
+        else StereoVision(parts.plant.chain, s.vision_config(scenario.mismatch.seed + 1))
+    )
     reconstruction = ShapeReconstruction(
         Fibre.from_design(parts.design), parts.nominal.length, base, rotation
     )
@@ -100,7 +107,8 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         limits=parts.limits,
     )
     windows = [(start, end) for start, end in s.fbg_dropouts_s]
-    sensors = (Dropout(fbg, windows) if windows else fbg, vision, *parts.cameras)
+    cameras = [c for c in parts.cameras if c is not vision]
+    sensors = (Dropout(fbg, windows) if windows else fbg, vision, *cameras)
     return SimLoop(
         parts.plant,
         estimator,
@@ -116,13 +124,14 @@ def calibrate_fibre(
     parts: Parts,
     model: QuasiStaticModel,
     fbg: FbgSensor,
-    vision: StereoVision,
+    vision: StereoVision | RenderedStereo,
     reconstruction: ShapeReconstruction,
     field: float,
 ) -> Calibration:
     """Register the fibre to vision on open-loop shapes, as the paper did before closing the
     loop (IV-B-1): the sim loop holds a set of fields, and each settled FBG sample is paired
-    with the vision fit of the same instant."""
+    with the vision fit of the same instant. The rendered rig renders those instants alone
+    (from their recorded qpos), not every frame of the 30 s hold."""
     fields = []
     for tilt in CALIBRATION_TILTS_DEG:
         for k in range(CALIBRATION_AZIMUTHS):
@@ -132,20 +141,27 @@ def calibrate_fibre(
     hold = CALIBRATION_HOLD
     rows = [[t, *b] for k, b in enumerate(fields) for t in (k * hold, (k + 1) * hold - 1e-6)]
     schedule = FieldSchedule(np.array(rows), parts.field_map, parts.limits)
+    rendered = isinstance(vision, RenderedStereo)
     loop = SimLoop(
         parts.plant,
         ModelEstimator(model, parts.field_map),
         schedule,
         CALIBRATION_RATE_HZ,
-        (fbg, vision),
+        (fbg,) if rendered else (fbg, vision),
     )
+    if isinstance(vision, RenderedStereo):
+        vision.initialize(parts.plant.model, parts.plant.data)
     loop.run(len(fields) * hold)
     settled = [
         loop.samples[round((k + 1) * hold * CALIBRATION_RATE_HZ) - 1] for k in range(len(fields))
     ]
     pairs = []
     for s in settled:
-        fbg_sample, vision_sample = s.readings.latest(FBG), s.readings.latest(VISION)
+        fbg_sample = s.readings.latest(FBG)
+        if isinstance(vision, RenderedStereo):
+            vision_sample = vision.render(s.truth.qpos, s.truth.time)
+        else:
+            vision_sample = s.readings.latest(VISION)
         # Neither sensor drops samples during calibration: both are there at every tick.
         assert fbg_sample is not None and vision_sample is not None
         pairs.append((fbg_sample, vision_sample))

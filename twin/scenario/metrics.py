@@ -49,6 +49,7 @@ def closed_loop_metrics(samples: Sequence[Sample], scenario: Scenario) -> dict[s
     seen = [s.readings.latest(VISION) for s in samples]
     vision = np.array([v.tip_position for v in seen if v is not None])
     wanted_seen = wanted[[v is not None for v in seen]]
+    truth_seen = truth[[v is not None for v in seen]]
     angle_wanted = np.array([t.angles for t in aims])
     angle_fused = np.array([tip_angles(s.estimate.tip_rotation, rotation) for s in samples])
     angle_truth = np.array([tip_angles(s.truth.tip_rotation, rotation) for s in samples])
@@ -74,6 +75,7 @@ def closed_loop_metrics(samples: Sequence[Sample], scenario: Scenario) -> dict[s
             "model": _stats(distance(model, truth), MM),
             "fbg": _stats(distance(fbg, truth_fbg), MM),
             "fusion": _stats(distance(fused, truth), MM),
+            "vision": _stats(distance(vision, truth_seen), MM),  # the rig's ground truth
         },
     }
 

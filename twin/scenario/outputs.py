@@ -188,6 +188,7 @@ def _closed_loop_rows(metrics: dict[str, Any], paper: dict[str, float]) -> list[
         ("model vs truth (mm)", est["model"], "open_loop_model_mm"),
         ("FBG vs truth (mm)", est["fbg"], "open_loop_fbg_mm"),
         ("fusion vs truth (mm)", est["fusion"], ""),
+        ("vision vs truth (mm)", est["vision"], ""),
     ]
     lines = ["| closed loop, mean (std) | twin | paper |", "|---|---|---|"]
     for label, stats, key in rows:

@@ -23,6 +23,7 @@ from twin.phantoms import names as phantom_names
 from twin.plant import Plant, StageDrive
 from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.schema import Scenario
+from twin.sensors import RenderedStereo
 from twin.sensors.camera import TipCamera
 
 
@@ -36,7 +37,7 @@ class Parts:
     field_map: FieldSource  # the fitted map the controller and model use
     coils: CoilSystem
     walls: Walls  # the phantoms' collider representation and the contact limits
-    cameras: tuple[TipCamera, ...]  # rendering sensors, already in the scene
+    cameras: tuple[TipCamera | RenderedStereo, ...]  # rendering sensors, already in the scene
 
     @property
     def limits(self) -> np.ndarray:
@@ -60,9 +61,12 @@ def build_parts(scenario: Scenario) -> Parts:
         base_tilt=math.radians(m.base_tilt_deg),
     )
     phantoms = [section.part() for section in scenario.phantom]
-    cameras = () if scenario.tip_camera is None else (scenario.tip_camera.sensor(),)
+    cameras: tuple[TipCamera | RenderedStereo, ...] = (
+        () if scenario.tip_camera is None else (scenario.tip_camera.sensor(),)
+    )
     for camera in cameras:
         period_steps(camera.rate_hz, options.timestep, "tip_camera.rate_hz")
+    cameras += scenario.sensors.rendered_vision(chain, scenario)
     parts: list[ScenePart] = [*tube_parts(chain, options), *phantoms, *cameras]
     if phantoms:
         parts += [ContactSettings(), WallContact()]

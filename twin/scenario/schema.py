@@ -27,10 +27,11 @@ from twin.errors import TwinError
 from twin.estimator.fusion import Noise
 from twin.model.mjcf import STAGE_STROKE
 from twin.plant import StageDrive
-from twin.sensors import FbgConfig, VisionConfig
+from twin.sensors import FbgConfig, RenderedStereo, RenderedStereoConfig, VisionConfig
 from twin.sensors.camera import TipCamera, TipCameraConfig
 
 if TYPE_CHECKING:
+    from twin.model.chain import Chain
     from twin.phantoms.part import PhantomPart
 
 MAX_DURATION_S = 24 * 3600.0
@@ -152,7 +153,11 @@ class Sensors(_Strict):
         list[Annotated[list[Seconds], Field(min_length=2, max_length=2)]], Field(max_length=1000)
     ] = []
     calibrate_fbg: bool = True  # register the fibre to vision on open-loop shapes first
+    # "rendered": the rig's two cameras, segmented and triangulated (twin.sensors.stereo);
+    # "ideal": the stand-in reading the true centreline plus noise (twin.sensors.vision)
+    vision: Literal["rendered", "ideal"] = "rendered"
     vision_rate_hz: Rate = 30.0
+    # ideal: 1σ per axis of each point; rendered: 1σ of each image-centreline sample
     vision_noise_mm: Annotated[float, Field(ge=0, le=10)] = 0.5
 
     @model_validator(mode="after")
@@ -176,6 +181,18 @@ class Sensors(_Strict):
         return VisionConfig(
             rate_hz=self.vision_rate_hz, noise=self.vision_noise_mm * 1e-3, seed=seed
         )
+
+    def rendered_vision(self, chain: Chain, scenario: Scenario) -> tuple[RenderedStereo, ...]:
+        """The rendered stereo rig, if the scenario closes the loop and asks for it: it is a
+        part of the scene, so it is built with the scene (its seed: `vision_config`'s)."""
+        if self.vision != "rendered" or not isinstance(scenario.control, ClosedLoop):
+            return ()
+        config = RenderedStereoConfig(
+            rate_hz=self.vision_rate_hz,
+            noise=self.vision_noise_mm * 1e-3,
+            seed=scenario.mismatch.seed + 1,
+        )
+        return (RenderedStereo(chain, scenario.configuration, config),)
 
 
 class Fusion(_Strict):

@@ -1,10 +1,12 @@
 """Stage 4: the sensors — a multicore FBG fibre in the tube's channel with its shape
-reconstruction (paper IV-B-1, Fig. 7), and a stereo-vision stand-in for the ground truth
-(paper IV-A). Each sensor reads only the plant's true state and returns what the real
-instrument would: wavelengths, or a polynomial fitted to a noisy point cloud."""
+reconstruction (paper IV-B-1, Fig. 7), and the stereo-vision ground truth (paper IV-A):
+rendered from two cameras and triangulated, or an ideal stand-in. Each sensor reads the
+plant's true state (or renders the scene it is in) and returns what the real instrument
+would: wavelengths, or a polynomial fitted to a centreline cloud."""
 
 from twin.sensors.fbg import FBG, FbgConfig, FbgMeasurement, FbgSensor, Fibre
 from twin.sensors.reconstruction import Calibration, FibreShape, ShapeReconstruction, calibrate
+from twin.sensors.stereo import RenderedStereo, RenderedStereoConfig
 from twin.sensors.vision import VISION, StereoVision, VisionConfig, VisionShape
 
 __all__ = [
@@ -16,6 +18,8 @@ __all__ = [
     "FbgSensor",
     "Fibre",
     "FibreShape",
+    "RenderedStereo",
+    "RenderedStereoConfig",
     "ShapeReconstruction",
     "StereoVision",
     "VisionConfig",
