@@ -139,17 +139,24 @@ def _unit_field_kernel(points: np.ndarray, links: np.ndarray, beta: np.ndarray) 
     return out
 
 
-def _field_and_gradient_kernel(
-    points: np.ndarray, links: np.ndarray, tables: np.ndarray, currents: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """B (n, 3) and dBdp (n, 3, 3) of a few (n, 3) points from the (K, 2) parent/axis links,
-    the (3, K, 12) per-pair tables and the (3,) currents."""
+def _weighted_table_kernel(tables: np.ndarray, currents: np.ndarray) -> np.ndarray:
+    """(K, W) Σ_j I_j·tables[j] of the per-pair (P, K, W) tables: the map for these currents."""
     pairs, size, width = tables.shape
-    table = np.zeros((size, width))  # weighted by the currents once, for every point
+    table = np.zeros((size, width))
     for j in range(pairs):
         for k in range(size):
             for m in range(width):
                 table[k, m] += currents[j] * tables[j, k, m]
+    return table
+
+
+def _polynomial_field_kernel(
+    points: np.ndarray, links: np.ndarray, table: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """B (n, 3) and dBdp (n, 3, 3) at the (n, 3) points of a current-weighted (K, 12)
+    monomial table (B_i in columns 0-2, ∂B_i/∂p_j in 3 + 3i + j) and its (K, 2) parent/axis
+    links. The quasi-static model evaluates its field with this same kernel."""
+    size, width = table.shape
     n = points.shape[0]
     field = np.empty((n, 3))
     gradient = np.empty((n, 3, 3))
@@ -170,11 +177,21 @@ def _field_and_gradient_kernel(
     return field, gradient
 
 
+def _field_and_gradient_kernel(
+    points: np.ndarray, links: np.ndarray, tables: np.ndarray, currents: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """B (n, 3) and dBdp (n, 3, 3) of a few (n, 3) points from the (K, 2) parent/axis links,
+    the (3, K, 12) per-pair tables and the (3,) currents."""
+    return _polynomial_field_kernel(points, links, _weighted_table_kernel(tables, currents))
+
+
 class _Kernels(NamedTuple):
     unit_field: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
     field_and_gradient: Callable[
         [np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]
     ]
+    weighted_table: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    polynomial_field: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @functools.cache
@@ -186,4 +203,13 @@ def _kernels() -> _Kernels:
     import numba
 
     jit = numba.njit(cache=True)
-    return _Kernels(jit(_unit_field_kernel), jit(_field_and_gradient_kernel))
+    # `_field_and_gradient_kernel` calls these by their global names: compiled in place first.
+    module = globals()
+    for name in ("_weighted_table_kernel", "_polynomial_field_kernel"):
+        module[name] = jit(module[name])
+    return _Kernels(
+        jit(_unit_field_kernel),
+        jit(_field_and_gradient_kernel),
+        module["_weighted_table_kernel"],
+        module["_polynomial_field_kernel"],
+    )

@@ -18,6 +18,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from twin.field.fitted import _kernels as field_kernels
+from twin.field.fitted import _polynomial_field_kernel as _polynomial_kernel
 from twin.quasistatic.kinematics import ALPHA, BETA, GAMMA
 
 RANK = 6  # the Hessian's generators: (ω, W·ω) on the left, ((W − V)·ω, ω) on the right
@@ -358,45 +360,6 @@ def _finite_kernel(B: np.ndarray, dBdp: np.ndarray) -> bool:
     return np.isfinite(B).all() and np.isfinite(dBdp).all()
 
 
-def _weight_kernel(tables: np.ndarray, currents: np.ndarray) -> np.ndarray:
-    """(K, W) Σ_j I_j·tables[j] of per-pair (P, K, W) polynomial tables, in the order
-    `twin.field.fitted` weights them, so the field it gives is the fitted model's to the bit."""
-    pairs, size, width = tables.shape
-    table = np.zeros((size, width))
-    for j in range(pairs):
-        for k in range(size):
-            for m in range(width):
-                table[k, m] += currents[j] * tables[j, k, m]
-    return table
-
-
-def _polynomial_kernel(
-    points: np.ndarray, links: np.ndarray, table: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """B (n, 3) and dBdp (n, 3, 3) of a current-weighted (K, 12) monomial table (B_i in
-    columns 0-2, ∂B_i/∂p_j in 3 + 3i + j) with its (K, 2) parent/axis links: the arithmetic
-    of `twin.field.fitted`'s small-batch kernel, after its weighting."""
-    size, width = table.shape
-    n = points.shape[0]
-    field = np.empty((n, 3))
-    gradient = np.empty((n, 3, 3))
-    monomial = np.empty(size)
-    monomial[0] = 1.0
-    row = np.empty(width)
-    for i in range(n):
-        for k in range(1, size):
-            monomial[k] = monomial[links[k, 0]] * points[i, links[k, 1]]
-        row[:] = 0.0
-        for k in range(size):
-            for m in range(width):
-                row[m] += monomial[k] * table[k, m]
-        for a in range(3):
-            field[i, a] = row[a]
-            for b in range(3):
-                gradient[i, a, b] = row[3 + 3 * a + b]
-    return field, gradient
-
-
 def _evaluate_kernel(
     q: np.ndarray,
     dof_joint: np.ndarray,
@@ -523,8 +486,11 @@ def kernels() -> _Kernels:
     # `_evaluate_kernel` calls these by their global names, so they are compiled in place
     # first; they stay callable from Python.
     module = globals()
-    for name in ("_frames_kernel", "_load_kernel", "_finite_kernel", "_polynomial_kernel"):
+    for name in ("_frames_kernel", "_load_kernel", "_finite_kernel"):
         module[name] = jit(module[name])
+    # The fitted map's own kernels, so the model's field is the map's to the bit.
+    field = field_kernels()
+    module["_polynomial_kernel"] = field.polynomial_field
     return _Kernels(
         module["_frames_kernel"],
         module["_load_kernel"],
@@ -534,8 +500,8 @@ def kernels() -> _Kernels:
         jit(_active_kernel),
         jit(_kkt_kernel),
         module["_finite_kernel"],
-        jit(_weight_kernel),
-        module["_polynomial_kernel"],
+        field.weighted_table,
+        field.polynomial_field,
         jit(_evaluate_kernel),
         jit(_result_kernel),
     )
