@@ -83,7 +83,7 @@ points = [[0, 0, 0, 36], [20, 0, 0, 36]]
 [stage]
 start_mm = -45
 max_speed_mm_per_s = 10
-schedule = [[0, -45], [1.5, -45], [4, -10]]
+schedule = [[0, -45], [1.5, -45], [8.5, 25]]  # 10 mm/s until 8.5 s: the view keeps changing
 
 [[phantom]]
 name = "artery"
