@@ -375,8 +375,8 @@ class SimLoop:
             for sensor in due:
                 reading = sensor.measure(truth)
                 self._readings[sensor.channel.name] = reading
-                for watcher in self._watchers.get(sensor.channel.name, ()):
-                    if reading is not None:
+                if reading is not None:
+                    for watcher in self._watchers.get(sensor.channel.name, ()):
                         watcher(reading)
             if control:
                 sample = self._control(truth)

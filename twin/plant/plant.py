@@ -92,8 +92,7 @@ class Plant:
         self._primary_qpos = np.array([self.model.joint(n).qposadr[0] for n in primaries])
         self._limit = chain.flexures[0].limit
         self._stage_qpos, self._stage_ctrl = _stage_indices(model)
-        tube = [j for j in range(model.njnt) if model.joint(j).name != names.STAGE]
-        self._tube_qpos = model.jnt_qposadr[tube]
+        self._tube_qpos = tube_qpos(model)
         self._wall_force, self._wall_depth = _sensor_slices(model)
         self.worst_wall_depth = 0.0  # m, deepest penetration on any physics step since reset
         self._kinematic_qpos = self.data.qpos.copy()
@@ -230,6 +229,22 @@ class Plant:
 
     def is_finite(self) -> bool:
         return bool(np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
+
+
+def tube_qpos(model: mujoco.MjModel) -> np.ndarray:
+    """qpos addresses of the tube's joints: every joint of the scene but the stage's."""
+    tube = [j for j in range(model.njnt) if model.joint(j).name != names.STAGE]
+    return model.jnt_qposadr[tube]
+
+
+def rest_pose(model: mujoco.MjModel, rest_shape: np.ndarray, stage: float) -> np.ndarray:
+    """The scene's qpos with the tube in `rest_shape` and the stage (if any) at `stage`."""
+    qpos = model.qpos0.copy()
+    qpos[tube_qpos(model)] = rest_shape
+    stage_qpos, _ = _stage_indices(model)
+    if stage_qpos is not None:
+        qpos[stage_qpos] = stage
+    return qpos
 
 
 def _stage_indices(model: mujoco.MjModel) -> tuple[int | None, int | None]:

@@ -27,11 +27,9 @@ class VideoRecorder:
         self._writer = imageio.get_writer(
             path, fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="error"
         )
-        self.frames = 0
 
     def __call__(self, frame: CameraFrame) -> None:
         self._writer.append_data(frame.image)
-        self.frames += 1
 
     def __enter__(self) -> VideoRecorder:
         return self

@@ -14,13 +14,13 @@ from twin.design import Design, load_design
 from twin.errors import TwinError
 from twin.field import BiotSavartField, CoilSystem, FieldSource, load_calibration, load_coils
 from twin.loop import Walls, period_steps
-from twin.model import names
 from twin.model.chain import Chain, build_chain
 from twin.model.contact import ContactSettings, WallContact
 from twin.model.mjcf import ModelOptions, tube_parts
 from twin.model.scene import ScenePart, compose
 from twin.phantoms import names as phantom_names
 from twin.plant import Plant, StageDrive
+from twin.plant.plant import rest_pose
 from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.schema import Scenario
 from twin.sensors import RenderedStereo
@@ -114,10 +114,7 @@ def check_clear_at_rest(
 ) -> None:
     """Refuse a scene whose phantom (by body name -> label) the tube at rest already pierces."""
     data = mujoco.MjData(model)
-    tube = [j for j in range(model.njnt) if model.joint(j).name != names.STAGE]
-    data.qpos[model.jnt_qposadr[tube]] = rest_shape
-    if len(tube) < model.njnt:
-        data.qpos[model.joint(names.STAGE).qposadr[0]] = stage_start
+    data.qpos[:] = rest_pose(model, rest_shape, stage_start)
     mujoco.mj_forward(model, data)
     for contact in data.contact[: data.ncon]:
         if contact.dist < 0:
