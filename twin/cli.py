@@ -46,6 +46,10 @@ def run(
         "out"
     ),
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    replay: Annotated[
+        Path | None,
+        typer.Option(help="A recorded rehearsal (twin view): run its scenario with its commands."),
+    ] = None,
 ) -> None:
     """Run scenarios headless; write metrics.json, timeseries.csv, plots and report.md."""
     from twin import atomic
@@ -56,9 +60,11 @@ def run(
     paths = list(scenarios or [])
     if run_all:
         paths += sorted(SCENARIOS.glob("*.toml"))
-    if not paths:
-        raise TwinError("no scenario given — name scenario files or use --all")
+    if not paths and replay is None:
+        raise TwinError("no scenario given — name scenario files, use --all or --replay FILE")
     prepared = [prepare(path) for path in paths]  # every input error before any output
+    if replay is not None:
+        prepared.append(prepare(replay, replay=True))
     atomic.check_writable(out)
     for p in prepared:
         atomic.check_replaceable(out / p.scenario.name, "folder", overwrite=False)

@@ -31,6 +31,7 @@ from twin.estimator.model import ModelEstimator
 from twin.loop import Estimate, Readings
 from twin.sensors import FBG, FbgMeasurement, ShapeReconstruction
 from twin.sensors.reconstruction import interpolation_weights
+from twin.sensors.stage import STAGE
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,10 @@ class FusionEstimator:
 
     def update(self, time: float, measurements: Readings, currents: np.ndarray) -> Estimate:
         model = self.model.update(time, measurements, currents)
-        fbg = self._fbg_estimate(time, measurements.latest(FBG))
+        stage = measurements.latest(STAGE)
+        fbg = self._fbg_estimate(
+            time, measurements.latest(FBG), 0.0 if stage is None else stage.position
+        )
         model_angles = tip_angles(model.tip_rotation, self.base_rotation)
         position = self.position.update(
             model.tip_position, None if fbg is None else fbg.tip_position
@@ -208,14 +212,20 @@ class FusionEstimator:
             self._segment_weights = held
         return held[1]
 
-    def _fbg_estimate(self, time: float, measurement: object) -> Estimate | None:
-        if not isinstance(measurement, FbgMeasurement):
+    def _fbg_estimate(
+        self, time: float, measurement: FbgMeasurement | None, stage: float
+    ) -> Estimate | None:
+        """The fibre's shape, from a base the stage has moved `stage` (m) along its axis:
+        the stage translates the whole fibre, so the shape is reconstructed once and moved."""
+        if measurement is None:
             return None  # no sample yet, or the sensor dropped out
         shape = self.reconstruction.shape(measurement)
+        shift = stage * self.base_rotation[:, 0]
         return Estimate(
             time=time,
-            tip_position=shape.tip_position,
+            tip_position=shape.tip_position + shift,
             tip_rotation=shape.tip_rotation,
-            segment_positions=np.einsum("am,...mi->...ai", self._weights(), shape.positions),
-            magnet_positions=shape.tip_position[None, :],
+            segment_positions=np.einsum("am,...mi->...ai", self._weights(), shape.positions)
+            + shift,
+            magnet_positions=shape.tip_position[None, :] + shift,
         )

@@ -8,9 +8,13 @@ import numpy as np
 from twin.field import FieldSource, FittedField
 from twin.loop import Estimate, Readings
 from twin.quasistatic import Equilibrium, Field, PolynomialField, QuasiStaticModel
+from twin.sensors.stage import STAGE
 
 
 class ModelEstimator:
+    """The model's pose for the currents flowing, with its base where the stage's encoder
+    says it is (a scene without a stage has no STAGE reading: the base stays mounted)."""
+
     name = "model"
 
     def __init__(self, model: QuasiStaticModel, field_map: FieldSource) -> None:
@@ -33,6 +37,9 @@ class ModelEstimator:
         return lambda p: fm.field_and_gradient(p, currents)
 
     def update(self, time: float, measurements: Readings, currents: np.ndarray) -> Estimate:
+        stage = measurements.latest(STAGE)  # a tube on the stage: its base is where p puts it
+        if stage is not None:
+            self.model.move_base(stage.position)
         self.last = self.model.solve(self._field(currents))
         return Estimate(
             time=time,

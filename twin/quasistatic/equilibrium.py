@@ -34,7 +34,7 @@ the gradient — and so the KKT test that decides convergence — is exact.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -118,6 +118,8 @@ class QuasiStaticModel:
         max_iterations: int = MAX_ITERATIONS,
     ) -> None:
         self.kin: Kinematics = build_kinematics(chain, fidelity, configuration)
+        self._mounted = self.kin  # the base at the stage's zero
+        self.base_offset = 0.0  # m along the base axis (`move_base`)
         self.moment_scale = moment_scale
         self.gravity = np.asarray(gravity, dtype=float)
         self.tolerance = tolerance
@@ -147,6 +149,16 @@ class QuasiStaticModel:
         self._solved = False
         self._previous = None
         self._factor = None
+
+    def move_base(self, offset: float) -> None:
+        """Put the base `offset` (m) along its own axis from where it is mounted: the
+        insertion stage moves it so (the shape translates, the field at the magnets
+        changes). The warm start stays valid: the joint angles do not depend on it."""
+        if offset != self.base_offset:
+            mounted = self._mounted
+            position = mounted.base_position + offset * mounted.base_rotation[:, 0]
+            self.kin = replace(mounted, base_position=position)
+            self.base_offset = offset
 
     # --- energy and its derivatives -------------------------------------------------------
 

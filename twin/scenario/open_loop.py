@@ -19,7 +19,7 @@ from twin.model.mjcf import mount_rotation
 from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.checks import check_feasible, check_path_in_workspace
 from twin.scenario.parts import Parts
-from twin.scenario.schema import ClosedLoop, Scenario, Trajectory
+from twin.scenario.schema import Scenario, Schedule, Trajectory
 
 
 def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
@@ -59,7 +59,7 @@ def programme(
             field_map,
             limits,
         )
-    assert not isinstance(c, ClosedLoop)
+    assert isinstance(c, Schedule)
     if c.kind == "currents":
         return CurrentSchedule(c.rows(), field_map, limits)
     return FieldSchedule(c.rows(), field_map, limits)

@@ -19,6 +19,7 @@ from twin.model.contact import ContactSettings, WallContact
 from twin.model.mjcf import ModelOptions, tube_parts
 from twin.model.scene import ScenePart, compose
 from twin.phantoms import names as phantom_names
+from twin.phantoms.part import PhantomPart
 from twin.plant import Plant, StageDrive
 from twin.plant.plant import rest_pose
 from twin.quasistatic import QuasiStaticModel, uniform_field
@@ -38,6 +39,7 @@ class Parts:
     coils: CoilSystem
     walls: Walls  # the phantoms' collider representation and the contact limits
     cameras: tuple[TipCamera | RenderedStereo, ...]  # rendering sensors, already in the scene
+    phantoms: tuple[PhantomPart, ...]  # as placed in the scene, in the scenario's order
 
     @property
     def limits(self) -> np.ndarray:
@@ -96,7 +98,7 @@ def build_parts(scenario: Scenario) -> Parts:
         depth_limit=scenario.contact.penetration_limit_mm * 1e-3,
         force_limit=scenario.contact.force_limit_N,
     )
-    return Parts(design, nominal, plant, field_map, coils, walls, cameras)
+    return Parts(design, nominal, plant, field_map, coils, walls, cameras, tuple(phantoms))
 
 
 def check_in_workspace(label: str, points: np.ndarray, coils: CoilSystem) -> None:

@@ -14,6 +14,7 @@ import typer
 from twin import atomic
 from twin.errors import TwinError
 from twin.loop import Sample, SimLoop
+from twin.navigation.replay import load_recording
 from twin.scenario.build import build_loop
 from twin.scenario.camera_outputs import (
     VideoRecorder,
@@ -50,11 +51,20 @@ class Result:
     folder: Path
 
 
-def prepare(path: Path) -> Prepared:
-    """Load, validate and build: every error a scenario can have is raised here, before any run."""
-    scenario = load_scenario(path)
+def prepare(path: Path, replay: bool = False) -> Prepared:
+    """Load, validate and build: every error a scenario can have is raised here, before any
+    run. With `replay`, `path` is a recording: its scenario, steered by its commands."""
+    recording = load_recording(path) if replay else None
+    if recording is not None:
+        scenario = recording.scenario(path)
+    else:
+        scenario = load_scenario(path)
+        named = getattr(scenario.control, "replay", None)
+        if named is not None:
+            recording = load_recording(path.parent / named)
+            recording.check_recorded_with(scenario, path.parent / named)
     try:
-        return Prepared(path, scenario, build_loop(scenario))
+        return Prepared(path, scenario, build_loop(scenario, recording))
     except TwinError as error:  # what only the built parts can check: name the file too
         raise TwinError(f"{path}: {error}") from None
 

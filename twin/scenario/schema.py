@@ -32,6 +32,7 @@ from twin.sensors.camera import TipCamera, TipCameraConfig
 
 if TYPE_CHECKING:
     from twin.model.chain import Chain
+    from twin.navigation.autopilot import AutopilotSettings
     from twin.phantoms.part import PhantomPart
 
 MAX_DURATION_S = 24 * 3600.0
@@ -137,6 +138,58 @@ class ClosedLoop(_TipPath):
 
     def centre(self) -> np.ndarray:
         return np.array(self.centre_mm) * 1e-3
+
+
+class Navigation(_Strict):
+    """Navigation rehearsal (paper IV-C, Fig. 9): the tube on the stage steered through a
+    phantom to its targets in turn, by the autopilot (`twin.navigation.autopilot`) or by
+    replaying a recorded rehearsal (`replay`: a file `twin view` recorded)."""
+
+    kind: Literal["navigation"]
+    # the [[phantom]] the targets belong to (its name or path); default: the scene's only one
+    phantom: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
+    targets: Annotated[
+        list[Annotated[str, Field(min_length=1, max_length=100)]],
+        Field(min_length=1, max_length=20),
+    ]
+    replay: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
+    # what counts as reached (the metrics; tighter than CathSim's 4 mm and stEVE's 5 mm)
+    reached_mm: Annotated[float, Field(gt=0, le=20)] = 2.0
+    reached_hold_s: Annotated[float, Field(ge=0, le=60)] = 0.5
+    # the autopilot
+    field_mT: Field_mT = 30.0
+    look_ahead_mm: Annotated[float, Field(gt=0, le=50)] = 6.0
+    aim_direct_mm: Annotated[float, Field(ge=0, le=100)] = 12.0
+    steer_gain_per_s: Annotated[float, Field(gt=0, le=100)] = 1.5
+    steer_rate_deg_per_s: Annotated[float, Field(gt=0, le=1000)] = 60.0
+    max_tilt_deg: Annotated[float, Field(gt=0, le=85)] = 75.0
+    max_correction_deg: Annotated[float, Field(gt=0, le=85)] = 30.0
+    speed_mm_per_s: Annotated[float, Field(gt=0, le=100)] = 5.0
+    slow_angle_deg: Annotated[float, Field(gt=0, le=90)] = 25.0
+    back_off_mm: Annotated[float, Field(gt=0, le=50)] = 3.0
+    # the autopilot's own test of a target reached, on its estimate
+    reach_mm: Annotated[float, Field(gt=0, le=20)] = 1.5
+    hold_s: Annotated[float, Field(ge=0, le=60)] = 0.6
+
+    def autopilot(self, force_limit: float, stroke: tuple[float, float]) -> AutopilotSettings:
+        from twin.navigation.autopilot import AutopilotSettings
+
+        return AutopilotSettings(
+            field=self.field_mT * 1e-3,
+            look_ahead=self.look_ahead_mm * 1e-3,
+            aim_direct=self.aim_direct_mm * 1e-3,
+            gain=self.steer_gain_per_s,
+            max_rate=math.radians(self.steer_rate_deg_per_s),
+            max_tilt=math.radians(self.max_tilt_deg),
+            max_correction=math.radians(self.max_correction_deg),
+            speed=self.speed_mm_per_s * 1e-3,
+            slow_angle=math.radians(self.slow_angle_deg),
+            force_limit=force_limit,
+            back_off=self.back_off_mm * 1e-3,
+            reach=self.reach_mm * 1e-3,
+            hold=self.hold_s,
+            stroke=stroke,
+        )
 
 
 class Sensors(_Strict):
@@ -397,7 +450,7 @@ class Scenario(_Strict):
     configuration: Literal["vertical", "horizontal", "horizontal45"]
     magnets: Annotated[int, Field(ge=1, le=10)]
     duration_s: Annotated[float, Field(gt=0, le=MAX_DURATION_S)]
-    control: Trajectory | Schedule | ClosedLoop = Field(discriminator="kind")
+    control: Trajectory | Schedule | ClosedLoop | Navigation = Field(discriminator="kind")
     rates: Rates = Rates()
     mismatch: Mismatch = Mismatch()
     sensors: Sensors = Sensors()
@@ -436,7 +489,7 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _sections_fit_the_kind(self) -> Scenario:
-        closed = isinstance(self.control, ClosedLoop)
+        closed = isinstance(self.control, ClosedLoop | Navigation)
         if not closed:
             for section in sorted(CLOSED_LOOP_ONLY & self.model_fields_set):
                 raise ValueError(f"[{section}] is only used by closed-loop scenarios — remove it")
@@ -455,6 +508,8 @@ class Scenario(_Strict):
                 f"duration_s ({self.duration_s:g}) must be longer than control.settle_s "
                 f"({settle:g}): nothing after the settling hold would be measured"
             )
+        if isinstance(self.control, Navigation):
+            self._fits_navigation(self.control)
         if self.tip_camera is not None:
             for instant in self.tip_camera.strip_at_s:
                 if instant > self.duration_s:
@@ -469,6 +524,39 @@ class Scenario(_Strict):
                     f"({self.duration_s:g} s)"
                 )
         return self
+
+    def _fits_navigation(self, control: Navigation) -> None:
+        if self.stage is None:
+            raise ValueError("a navigation scenario pushes the tube with the stage — add [stage]")
+        labels = [p.label for p in self.phantom]
+        if not labels:
+            raise ValueError(
+                "a navigation scenario needs the phantom it navigates — add a [[phantom]]"
+            )
+        if control.phantom is None and len(labels) > 1:
+            raise ValueError(
+                f"control.phantom must name which phantom the targets are in ({', '.join(labels)})"
+            )
+        if control.phantom is not None and control.phantom not in labels:
+            raise ValueError(
+                f"control.phantom = '{control.phantom}' is not a [[phantom]] of the scenario "
+                f"({', '.join(labels)})"
+            )
+        if self.sensors.calibrate_fbg and "calibrate_fbg" in self.sensors.model_fields_set:
+            raise ValueError(
+                "sensors.calibrate_fbg: navigation has no vision to register the fibre to "
+                "(the phantom hides the tube) — remove it"
+            )
+        if self.stage.schedule:
+            raise ValueError(
+                "stage.schedule: in navigation the autopilot moves the stage — remove it"
+            )
+
+    def navigated(self) -> PhantomSection:
+        """The [[phantom]] a navigation scenario's targets are in."""
+        assert isinstance(self.control, Navigation)
+        wanted = self.control.phantom
+        return next(p for p in self.phantom if wanted is None or p.label == wanted)
 
 
 def load_scenario(path: str | Path) -> Scenario:

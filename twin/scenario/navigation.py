@@ -1,0 +1,85 @@
+"""Navigation scenarios (paper IV-C, Fig. 9): the tube on the stage steered through a
+phantom to its targets — FBG and the stage's own sensing, model + FBG fused, and the
+autopilot (or a recorded rehearsal replayed) choosing the field and the stage."""
+
+from __future__ import annotations
+
+from twin.estimator.fusion import FusionEstimator
+from twin.estimator.model import ModelEstimator
+from twin.loop import Controller, SimLoop, effective_rate
+from twin.model.mjcf import STAGE_STROKE, mount_position, mount_rotation
+from twin.navigation.autopilot import Autopilot
+from twin.navigation.replay import Recording, ReplayDriver
+from twin.navigation.route import Route, route_to
+from twin.quasistatic import QuasiStaticModel
+from twin.scenario.parts import Parts
+from twin.scenario.schema import Navigation, Scenario
+from twin.sensors import FbgSensor, Fibre, ShapeReconstruction
+from twin.sensors.dropout import Dropout
+from twin.sensors.stage import StageSensor, StageSensorConfig
+
+STROKE_MARGIN = 1e-3  # m the autopilot keeps from the stage's end stops
+
+
+def routes_of(parts: Parts, scenario: Scenario) -> list[Route]:
+    """The route to each declared target, in order."""
+    assert isinstance(scenario.control, Navigation)
+    section = scenario.navigated()
+    part = parts.phantoms[scenario.phantom.index(section)]
+    return [route_to(part, target) for target in scenario.control.targets]
+
+
+def build_navigation(
+    parts: Parts, scenario: Scenario, recording: Recording | None = None
+) -> SimLoop:
+    """The loop of a navigation scenario, steered by the autopilot or by `recording`."""
+    c = scenario.control
+    assert isinstance(c, Navigation) and scenario.stage is not None
+    s, f = scenario.sensors, scenario.fusion
+    rotation = mount_rotation(scenario.configuration)
+    base = mount_position(parts.nominal, scenario.configuration)
+    dt = parts.plant.timestep
+    control_period = 1 / effective_rate(scenario.rates.control_hz, dt, "rates.control_hz")
+    routes = routes_of(parts, scenario)
+    fbg = FbgSensor(
+        parts.plant.chain, Fibre.from_design(parts.design), s.fbg_config(scenario.mismatch.seed)
+    )
+    stage = StageSensor(StageSensorConfig(rate_hz=s.fbg_rate_hz, seed=scenario.mismatch.seed + 2))
+    reconstruction = ShapeReconstruction(
+        Fibre.from_design(parts.design), parts.nominal.length, base, rotation
+    )
+    model = QuasiStaticModel(parts.nominal, scenario.fidelity, scenario.configuration)
+    estimator = FusionEstimator(
+        ModelEstimator(model, parts.field_map),
+        reconstruction,
+        parts.nominal.segment_arcs(),
+        rotation,
+        f.position_noise(),
+        f.angle_noise(),
+        dt=control_period,
+    )
+    half = STAGE_STROKE / 2 - STROKE_MARGIN
+    controller: Controller = (
+        ReplayDriver(recording, control_period)
+        if recording
+        else Autopilot(
+            routes,
+            c.autopilot(scenario.contact.force_limit_N, (-half, half)),
+            control_period,
+            rotation,
+            parts.field_map,
+            parts.limits,
+            scenario.stage.start_mm * 1e-3,
+        )
+    )
+    windows = [(start, end) for start, end in s.fbg_dropouts_s]
+    sensors = (Dropout(fbg, windows) if windows else fbg, stage, *parts.cameras)
+    return SimLoop(
+        parts.plant,
+        estimator,
+        controller,
+        scenario.rates.control_hz,
+        sensors,
+        stop_on_divergence=f.on_divergence == "stop",
+        walls=parts.walls,
+    )
