@@ -3,9 +3,10 @@ what a rig has — the fused tip estimate (model + FBG), the stage's encoder and
 the phantom's centreline and the target — never the plant's truth.
 
 Every control tick:
-- aim: a point `look_ahead` further along the route than the tip's projection on it, or the
-  target itself once the tip is within `aim_direct` of it; the wanted tip direction d
-  points there from the estimated tip.
+- aim: a point `look_ahead` further along the route than the tip's projection on it (the
+  turn from the route's tangent capped), or the target itself once the tip is within
+  `aim_direct` of it; the wanted tip direction d points there from the estimated tip (near
+  the target, from `look_ahead` behind it along its axis).
 - field: the field's angles (θ_y, θ_z) integrate the tip's angle error, θ̇_B = k e
   (e = θ_d − θ_tip, the rate capped): the magnet lags the field by what the flexures and
   gravity resist, and the integral finds that lag. No proportional path: the quasi-static
@@ -16,6 +17,8 @@ Every control tick:
 - stage: forward at up to `speed`, slowed while the tip points away from d; while the tip is
   off the route's lumen (in the wrong branch, or past a turn) it retracts; near the target
   it moves by the target's distance along the tip axis (back when it is behind the tip).
+  While it backs out of the wrong branch the field holds: turning it towards the next
+  branch from inside the last one would press the tube into the wall past its stops.
 - walls: when the load cell reads more than `force_limit`, it backs off `back_off` at full
   speed and re-aims before going on.
 - targets: one is done when the estimate has stayed within `reach` of it for `hold`; the
@@ -36,6 +39,9 @@ from twin.loop import Command, Estimate, Target
 from twin.navigation.route import Route
 from twin.sensors.stage import STAGE
 
+# m the stage's set point may lead its encoder: a blocked stage does not wind the set point
+# up, and a hanging one (its servo sags ~0.5 mm under the tube's weight) is not held back
+STAGE_LEAD = 3e-3
 NEAR_GAIN = 2.0  # 1/s: the stage's speed per m of the target's distance along the tip axis
 LEAD_LIMIT = math.radians(85)  # the field's angles stay where (θ_y, θ_z) are one-to-one
 
@@ -106,9 +112,12 @@ class Autopilot:
         route = self.route
         progress, off = route.project(tip)
         near = float(np.linalg.norm(route.end - tip)) < s.aim_direct
-        wanted = direction_angles(self._aim(route, tip, progress, near), self.base_rotation)
+        aim = self._aim(route, tip, estimate.tip_rotation[:, 0], progress, near)
+        wanted = direction_angles(aim, self.base_rotation)
         angles = tip_angles(estimate.tip_rotation, self.base_rotation)
         error = wanted - angles
+        if not near and off > s.off_route * route.lumen_at(progress):
+            error = np.zeros(2)  # backing out of the wrong branch: hold the field, not pull
         turn = np.clip(s.gain * error, -s.max_rate, s.max_rate) * self.dt
         lead = np.clip(self.field_angles + turn, -LEAD_LIMIT, LEAD_LIMIT)
         axis, capped = self._clip(tip_axis(lead, self.base_rotation))
@@ -123,8 +132,8 @@ class Autopilot:
         self.stage_set = float(
             np.clip(
                 self.stage_set + velocity * self.dt,
-                max(s.stroke[0], position - 2 * s.speed * self.dt),
-                min(s.stroke[1], position + 2 * s.speed * self.dt),
+                max(s.stroke[0], position - STAGE_LEAD),
+                min(s.stroke[1], position + STAGE_LEAD),
             )
         )
         target = Target(route.end, wanted)
@@ -168,17 +177,18 @@ class Autopilot:
             # moving the tip along its axis shortens its way to the target by `along`
             along = float((route.end - tip) @ estimate_axis)
             return float(np.clip(NEAR_GAIN * along, -s.speed, s.speed))
-        lumen = float(np.interp(progress, route.arcs, route.radius))
-        if off > s.off_route * lumen:
+        if off > s.off_route * route.lumen_at(progress):
             return -s.speed  # in the wrong branch or cut a corner: back out until on it
         return s.speed * pointing
 
-    def _aim(self, route: Route, tip: np.ndarray, progress: float, near: bool) -> np.ndarray:
+    def _aim(
+        self, route: Route, tip: np.ndarray, axis: np.ndarray, progress: float, near: bool
+    ) -> np.ndarray:
         """The wanted tip direction: at the target when near it; else along the route's
         tangent, turned towards the route `look_ahead` ahead by at most `max_correction`
         (a tip far off the route must not ask for a direction across it)."""
-        if near:
-            return self._clip(route.end - tip)[0]
+        if near:  # from behind the tip: the way from the tip itself vanishes at the target
+            return self._clip(route.end - (tip - self.settings.look_ahead * axis))[0]
         tangent = route.tangent_at(progress)
         towards = route.point_at(progress + self.settings.look_ahead) - tip
         across = towards - (towards @ tangent) * tangent

@@ -57,6 +57,10 @@ class Route:
             u = min(max(u, 0.0), 1.0)
         return points[k] + u * (points[k + 1] - points[k])
 
+    def lumen_at(self, s: float) -> float:
+        """The lumen's clearance at arc s (inf in front of the entry)."""
+        return float(np.interp(s, self.arcs, self.radius))
+
     def tangent_at(self, s: float) -> np.ndarray:
         k = int(np.clip(np.searchsorted(self.arcs, s) - 1, 0, len(self.arcs) - 2))
         step = self.points[k + 1] - self.points[k]
@@ -91,6 +95,11 @@ def route_to(part: PhantomPart, target: str) -> Route:
         known = ", ".join(sorted(phantom.targets)) or "none"
         raise TwinError(f"phantom '{phantom.name}' has no target '{target}' (it has: {known})")
     goal = phantom.targets[target]
+    if _clearance_at(phantom.centreline, phantom.radius, goal) < 0:
+        raise TwinError(
+            f"phantom '{phantom.name}': target '{target}' lies outside the lumen (farther from "
+            "the centreline than its radius) — move it into the lumen"
+        )
     centreline = phantom.centreline
     path = _shortest_path(centreline, phantom.branch, phantom.entry_position, goal)
     points = centreline[path]

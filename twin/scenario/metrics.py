@@ -15,7 +15,8 @@ import numpy as np
 from twin.estimator.angles import tip_angles
 from twin.loop import Estimate, Health, Sample
 from twin.model.mjcf import mount_rotation
-from twin.scenario.schema import Scenario
+from twin.navigation.metrics import missed_targets, navigation_metrics, scenario_routes
+from twin.scenario.schema import Navigation, Scenario
 from twin.sensors.vision import VISION
 
 MM = 1e3
@@ -49,35 +50,45 @@ def closed_loop_metrics(samples: Sequence[Sample], scenario: Scenario) -> dict[s
     seen = [s.readings.latest(VISION) for s in samples]
     vision = np.array([v.tip_position for v in seen if v is not None])
     wanted_seen = wanted[[v is not None for v in seen]]
-    truth_seen = truth[[v is not None for v in seen]]
     angle_wanted = np.array([t.angles for t in aims])
     angle_fused = np.array([tip_angles(s.estimate.tip_rotation, rotation) for s in samples])
     angle_truth = np.array([tip_angles(s.truth.tip_rotation, rotation) for s in samples])
+    return {
+        "tracking_error_mm": {
+            "desired_vs_estimate": _stats(_distance(wanted, fused), MM),
+            "desired_vs_truth": _stats(_distance(wanted, truth), MM),
+            "desired_vs_vision": _stats(_distance(wanted_seen, vision), MM),
+        },
+        "tracking_error_deg": {
+            "desired_vs_estimate": _stats(_distance(angle_wanted, angle_fused), 180 / np.pi),
+            "desired_vs_truth": _stats(_distance(angle_wanted, angle_truth), 180 / np.pi),
+        },
+        "estimate_error_mm": estimate_errors(samples),
+    }
+
+
+def estimate_errors(samples: Sequence[Sample]) -> dict[str, dict[str, float]]:
+    """Each estimate's tip error against the truth: the model's, the FBG's, the fusion's and
+    the vision's (the rig's ground truth), where the run has them."""
+    truth = np.array([s.truth.tip_position for s in samples])
+    fused = np.array([s.estimate.tip_position for s in samples])
+    seen = [s.readings.latest(VISION) for s in samples]
+    vision = np.array([v.tip_position for v in seen if v is not None]).reshape(-1, 3)
+    truth_seen = truth[[v is not None for v in seen]]
     with_fbg = [s for s in samples if "fbg" in s.estimate.sources]
     fbg = np.array([s.estimate.sources["fbg"].tip_position for s in with_fbg]).reshape(-1, 3)
     truth_fbg = np.array([s.truth.tip_position for s in with_fbg]).reshape(-1, 3)
     model = np.array([model_of(s).tip_position for s in samples])
-
-    def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(a - b, axis=1)
-
     return {
-        "tracking_error_mm": {
-            "desired_vs_estimate": _stats(distance(wanted, fused), MM),
-            "desired_vs_truth": _stats(distance(wanted, truth), MM),
-            "desired_vs_vision": _stats(distance(wanted_seen, vision), MM),
-        },
-        "tracking_error_deg": {
-            "desired_vs_estimate": _stats(distance(angle_wanted, angle_fused), 180 / np.pi),
-            "desired_vs_truth": _stats(distance(angle_wanted, angle_truth), 180 / np.pi),
-        },
-        "estimate_error_mm": {
-            "model": _stats(distance(model, truth), MM),
-            "fbg": _stats(distance(fbg, truth_fbg), MM),
-            "fusion": _stats(distance(fused, truth), MM),
-            "vision": _stats(distance(vision, truth_seen), MM),  # the rig's ground truth
-        },
+        "model": _stats(_distance(model, truth), MM),
+        "fbg": _stats(_distance(fbg, truth_fbg), MM),
+        "fusion": _stats(_distance(fused, truth), MM),
+        "vision": _stats(_distance(vision, truth_seen), MM),
     }
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(a - b, axis=1)
 
 
 def errors(samples: Sequence[Sample], scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +114,13 @@ def compute_metrics(
     else:
         tip, shape = errors(kept, scenario)
     summary = health.as_dict()
-    extra = closed_loop_metrics(kept, scenario) if kept and kept[0].command.target else {}
+    extra: dict[str, Any] = {}
+    if isinstance(scenario.control, Navigation):
+        routes = scenario_routes(scenario)
+        extra["navigation"] = navigation_metrics(samples, health, scenario, routes)
+        extra["estimate_error_mm"] = estimate_errors(kept) if kept else {}
+    elif kept and kept[0].command.target:
+        extra = closed_loop_metrics(kept, scenario)
     if health.walls.representation:
         extra["wall_contact"] = wall_contact_metrics(samples, health)
     return extra | {
@@ -147,6 +164,7 @@ def tolerance_failures(metrics: dict[str, Any], scenario: Scenario) -> list[str]
         ("saturated_fraction", metrics["health"]["saturated_fraction"], t.saturated_fraction),
         ("past_stop_fraction", metrics["health"]["past_stop_fraction"], t.past_stop_fraction),
     ]
+    failures = missed_targets(metrics) if "navigation" in metrics else []
     if "tracking_error_mm" in metrics:
         checks += [
             (
@@ -160,7 +178,7 @@ def tolerance_failures(metrics: dict[str, Any], scenario: Scenario) -> list[str]
                 t.tracking_error_deg,
             ),
         ]
-    return [
+    return failures + [
         f"{name} = {value:.4g} exceeds its tolerance {limit:g}"
         for name, value, limit in checks
         if limit is not None and not value <= limit

@@ -16,6 +16,7 @@ from twin.design import load_design
 from twin.estimator.angles import tip_angles
 from twin.loop import Sample
 from twin.model.mjcf import mount_rotation
+from twin.navigation.figures import report_lines
 from twin.scenario.metrics import MM, analysed, errors, model_of
 from twin.scenario.schema import Scenario
 
@@ -140,6 +141,8 @@ def write_report(
         )
     if "tracking_error_mm" in metrics:
         lines += ["", *_closed_loop_rows(metrics, scenario.paper)]
+    if "navigation" in metrics:
+        lines += ["", *report_lines(metrics)]
     if "wall_contact" in metrics:
         wall = metrics["wall_contact"]
         force = wall["force_N"]
@@ -162,6 +165,8 @@ def write_report(
         lines += ["![tip](tip.png)", "", "![shape](shape.png)", ""]
         if "tracking_error_mm" in metrics:
             lines += ["![closed loop](closed_loop.png)", "", "![tip paths](tip_paths.png)", ""]
+        if "navigation" in metrics:
+            lines += ["![field and stage](navigation.png)", "", "![tip path](path_3d.png)", ""]
     if scenario.tip_camera is not None:
         lines += [
             "Tip camera ([video](tip_camera.mp4)):",

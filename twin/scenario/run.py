@@ -14,6 +14,8 @@ import typer
 from twin import atomic
 from twin.errors import TwinError
 from twin.loop import Sample, SimLoop
+from twin.navigation.figures import plot_field_and_stage, plot_path_3d, strip_instants
+from twin.navigation.metrics import scenario_routes
 from twin.navigation.replay import load_recording
 from twin.scenario.build import build_loop
 from twin.scenario.camera_outputs import (
@@ -41,6 +43,7 @@ class Prepared:
     path: Path
     scenario: Scenario
     loop: SimLoop
+    replaying: Path | None = None  # the recording that steers it, if one does
 
 
 @dataclass(frozen=True)
@@ -55,16 +58,18 @@ def prepare(path: Path, replay: bool = False) -> Prepared:
     """Load, validate and build: every error a scenario can have is raised here, before any
     run. With `replay`, `path` is a recording: its scenario, steered by its commands."""
     recording = load_recording(path) if replay else None
+    source = path if replay else None
     if recording is not None:
         scenario = recording.scenario(path)
     else:
         scenario = load_scenario(path)
         named = getattr(scenario.control, "replay", None)
         if named is not None:
-            recording = load_recording(path.parent / named)
-            recording.check_recorded_with(scenario, path.parent / named)
+            source = path.parent / named
+            recording = load_recording(source)
+            recording.check_recorded_with(scenario, source)
     try:
-        return Prepared(path, scenario, build_loop(scenario, recording))
+        return Prepared(path, scenario, build_loop(scenario, recording), source)
     except TwinError as error:  # what only the built parts can check: name the file too
         raise TwinError(f"{path}: {error}") from None
 
@@ -89,6 +94,9 @@ def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
         p.loop.run(s.duration_s, on_sample=observe)
         stack.close()  # the video is complete before anything reads the folder
         metrics = compute_metrics(p.loop.samples, p.loop.health, s)
+        if "navigation" in metrics:
+            replaying = p.replaying
+            metrics["navigation"]["driver"] = f"replay of {replaying}" if replaying else "autopilot"
         failures = tolerance_failures(metrics, s)
         metrics["tolerance_failures"] = failures
         write_metrics(folder / "metrics.json", metrics)
@@ -99,8 +107,15 @@ def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
             if "tracking_error_mm" in metrics:
                 plot_closed_loop(folder / "closed_loop.png", p.loop.samples, s)
                 plot_tip_paths(folder / "tip_paths.png", p.loop.samples, s)
+            if "navigation" in metrics:
+                plot_field_and_stage(folder / "navigation.png", p.loop.samples, s)
+                part = s.navigated().part()
+                lumen = part.world(part.phantom.centreline)
+                plot_path_3d(folder / "path_3d.png", p.loop.samples, scenario_routes(s), lumen)
         if s.tip_camera is not None and p.loop.samples:
             instants = default_instants(s.tip_camera, s.duration_s)
+            if "navigation" in metrics and not s.tip_camera.strip_at_s:
+                instants = strip_instants(metrics) or instants  # as Fig. 9: at each target
             frames = strip_frames(s.tip_camera, p.loop.plant.model, p.loop.samples, instants)
             (folder / "tip_camera_strip.png").write_bytes(strip_png(frames))
         write_report(folder / "report.md", metrics, s, failures)

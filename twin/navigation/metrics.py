@@ -1,0 +1,89 @@
+"""What a navigation run achieved, from its recorded truth: each target reached or not (the
+tip within `reached_mm` of it, held `reached_hold_s`), how close it came, the tip's path and
+its progress along each route, the walls' force and the stage's travel."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from twin.loop import Health, Sample
+from twin.navigation.route import Route, route_to
+from twin.scenario.schema import Navigation, Scenario
+
+MM = 1e3
+
+
+def scenario_routes(scenario: Scenario) -> list[Route]:
+    """The route to each declared target, with the phantom placed as the scenario places it."""
+    assert isinstance(scenario.control, Navigation)
+    part = scenario.navigated().part()
+    return [route_to(part, target) for target in scenario.control.targets]
+
+
+def reached_at(times: np.ndarray, distance: np.ndarray, radius: float, hold: float) -> float | None:
+    """When the tip first completed `hold` seconds within `radius` of a target (None: never).
+    Ticks are the control ticks; a hold of 0 is one tick within."""
+    within = distance <= radius
+    start: float | None = None
+    for t, inside in zip(times, within, strict=True):
+        if not inside:
+            start = None
+            continue
+        start = t if start is None else start
+        if t - start >= hold - 1e-9:
+            return float(t)
+    return None
+
+
+def navigation_metrics(
+    samples: Sequence[Sample], health: Health, scenario: Scenario, routes: Sequence[Route]
+) -> dict[str, Any]:
+    c = scenario.control
+    assert isinstance(c, Navigation)
+    times = np.array([s.truth.time for s in samples])
+    tips = np.array([s.truth.tip_position for s in samples]).reshape(-1, 3)
+    stage = np.array([s.truth.stage_position for s in samples])
+    force = np.array([s.truth.wall_force for s in samples] or [0.0])
+    targets: list[dict[str, Any]] = []
+    for route in routes:
+        distance = np.linalg.norm(tips - route.end, axis=1)
+        when = reached_at(times, distance, c.reached_mm / MM, c.reached_hold_s)
+        targets.append(
+            {
+                "name": route.target,
+                "reached": when is not None,
+                "time_s": when,
+                "closest_mm": float(distance.min() * MM) if len(distance) else float("nan"),
+            }
+        )
+    progress = [max((route.progress(p) for p in tips), default=0.0) for route in routes]
+    return {
+        "targets": targets,
+        "success_rate": sum(t["reached"] for t in targets) / len(targets),
+        "reached_mm": c.reached_mm,
+        "reached_hold_s": c.reached_hold_s,
+        "path_length_mm": float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum() * MM),
+        # how far along each target's route (entry approach to target) the tip got, 0..1
+        "path_ratio": float(np.mean(progress)),
+        "wall_force_N": {
+            "max": float(force.max()),
+            "mean": float(force.mean()),
+            "above_limit_fraction": float((force > health.walls.force_limit).mean()),
+        },
+        "stage_travel_mm": float(np.abs(np.diff(stage)).sum() * MM),
+        "collider": health.walls.representation,
+    }
+
+
+def missed_targets(metrics: dict[str, Any]) -> list[str]:
+    """One line per declared target the run did not reach."""
+    nav = metrics["navigation"]
+    return [
+        f"target {t['name']} missed: closest {t['closest_mm']:.2f} mm (reached = within "
+        f"{nav['reached_mm']:g} mm for {nav['reached_hold_s']:g} s)"
+        for t in nav["targets"]
+        if not t["reached"]
+    ]
