@@ -9,7 +9,7 @@ import pytest
 
 from twin.design import load_design
 from twin.errors import TwinError
-from twin.estimator.model import ModelEstimator
+from twin.estimator.model import solver_field
 from twin.model.chain import build_chain
 from twin.quasistatic import PolynomialField, QuasiStaticModel
 
@@ -45,8 +45,7 @@ def test_a_solve_on_the_compiled_field_is_the_solve_on_the_python_call(fitted) -
 
 
 def test_the_estimator_uses_the_tables_of_a_fitted_map_only_when_it_may(fitted) -> None:
-    estimator = ModelEstimator(QuasiStaticModel(CHAIN), fitted)
-    assert isinstance(estimator._field(CURRENTS), PolynomialField)
+    assert isinstance(solver_field(fitted, CURRENTS), PolynomialField)
     strict = type(fitted)(
         fitted.coefficients,
         fitted.degree,
@@ -55,9 +54,7 @@ def test_the_estimator_uses_the_tables_of_a_fitted_map_only_when_it_may(fitted) 
         fitted.workspace_height,
         strict=True,
     )
-    assert not isinstance(
-        ModelEstimator(QuasiStaticModel(CHAIN), strict)._field(CURRENTS), PolynomialField
-    )
+    assert not isinstance(solver_field(strict, CURRENTS), PolynomialField)
 
 
 def test_polynomial_field_rejects_bad_tables_and_non_finite_values(fitted) -> None:

@@ -79,6 +79,36 @@ def run(
 
 
 @app.command()
+def calibrate(
+    measurements: Annotated[Path, typer.Argument(help="CSV of held fields and measured tips.")],
+    scenario: Annotated[Path, typer.Option(help="The scenario whose model is calibrated.")],
+    out: Annotated[Path, typer.Option(help="Output folder (written whole, or not at all).")],
+    fit: Annotated[
+        str,
+        typer.Option(help="Keys to fit, comma-separated."),
+    ] = "stiffness_scale,moment_scale,base_tilt_deg",
+) -> None:
+    """Fit the twin's model (stiffness, moment, base tilt) to measured tips and shapes."""
+    import math
+
+    from twin.calibration.fit import key_value
+    from twin.calibration.run import run_calibration
+
+    keys = tuple(key.strip() for key in fit.split(",") if key.strip())
+    result, m, calibrated = run_calibration(measurements, scenario, keys, out)
+    before, after = result.before.tip_errors(m), result.after.tip_errors(m)
+    for key in result.keys:
+        value = key_value(result.parameters, key)
+        typer.echo(f"{key} = {value:.4f} ± {result.sigma[key]:.4f} (1σ)")
+    typer.echo(
+        f"tip error RMS {1e3 * math.sqrt((before**2).mean()):.3f} mm -> "
+        f"{1e3 * math.sqrt((after**2).mean()):.3f} mm over {m.rows} rows "
+        f"({result.evaluations} model evaluations, {result.seconds:.2f} s)"
+    )
+    typer.echo(f"calibrated scenario: {calibrated}")
+
+
+@app.command()
 def view(
     scenario: Annotated[
         Path | None, typer.Argument(help="A scenario file to play; free steering without.")

@@ -34,15 +34,15 @@ def load_data(path: Path, schema: type[Schema], what: str) -> tuple[Schema, byte
         raise TwinError(validation_message(error, path)) from None
 
 
-def read_bytes(path: Path, what: str) -> bytes:
+def read_bytes(path: Path, what: str, max_bytes: int = MAX_BYTES) -> bytes:
     """A data file's bytes, refusing what cannot be one (a folder, a device, a huge file)."""
     try:
         if not path.is_file():
             kind = "does not exist" if not path.exists() else "is not a regular file"
             raise TwinError(f"{what} file {path} {kind} — check the path")
-        if path.stat().st_size > MAX_BYTES:
+        if path.stat().st_size > max_bytes:
             raise TwinError(
-                f"{what} file {path} is over {MAX_BYTES >> 20} MiB — is it the right file?"
+                f"{what} file {path} is over {max_bytes >> 20} MiB — is it the right file?"
             )
         return path.read_bytes()
     except OSError as error:

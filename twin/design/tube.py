@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated
 
@@ -138,6 +138,11 @@ class Design:
     @property
     def G(self) -> float:
         return self.E / (2 * (1 + self.nu))
+
+    def with_stiffness_scale(self, scale: float) -> Design:
+        """The tube `scale` times as stiff: through E, since every Eq. 6 stiffness (G too)
+        is linear in it. The plant's mismatch and the calibrated model both scale it so."""
+        return replace(self, E=self.E * scale)
 
 
 def load_design(name_or_file: str | Path) -> Design:

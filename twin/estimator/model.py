@@ -22,18 +22,8 @@ class ModelEstimator:
         self.model.reset()
         self.last = None
 
-    def _field(self, currents: np.ndarray) -> Field:
-        """The field map at these currents as the solver's `Field`: a fitted map as its
-        polynomial tables, which the solver evaluates inside its compiled iterate (the same
-        arithmetic as `FittedField.field_and_gradient`, so the same field to the bit);
-        another map, or a strict one (it checks the workspace), through its Python call."""
-        fm = self.field_map
-        if type(fm) is FittedField and not fm.strict:
-            return PolynomialField.from_tables(fm._links, fm._table, currents)
-        return lambda p: fm.field_and_gradient(p, currents)
-
     def update(self, time: float, measurements: Readings, currents: np.ndarray) -> Estimate:
-        self.last = self.model.solve(self._field(currents))
+        self.last = self.model.solve(solver_field(self.field_map, currents))
         return Estimate(
             time=time,
             tip_position=self.last.tip_position,
@@ -42,3 +32,13 @@ class ModelEstimator:
             magnet_positions=self.last.magnet_positions,
             converged=self.last.converged,
         )
+
+
+def solver_field(field_map: FieldSource, currents: np.ndarray) -> Field:
+    """The field map at these currents as the solver's `Field`: a fitted map as its
+    polynomial tables, which the solver evaluates inside its compiled iterate (the same
+    arithmetic as `FittedField.field_and_gradient`, so the same field to the bit);
+    another map, or a strict one (it checks the workspace), through its Python call."""
+    if type(field_map) is FittedField and not field_map.strict:
+        return PolynomialField.from_tables(field_map._links, field_map._table, currents)
+    return lambda p: field_map.field_and_gradient(p, currents)

@@ -59,6 +59,9 @@ class Calibration:
     coils_name: str
     coils_sha256: str
     residual_rms: float  # T, of the fit over the measurements
+    # "synthetic" (the plan's Biot–Savart probe data), or the lab's measurements it was fitted
+    # to (`twin field fit --measurements`; the plan then holds only the degree and counts)
+    source: str = "synthetic"
 
 
 def sample_cylinder(n: int, radius: float, height: float, rng: np.random.Generator) -> np.ndarray:
@@ -86,16 +89,36 @@ def measure(coils: CoilSystem, plan: CalibrationPlan) -> Measurements:
 
 
 def fit(m: Measurements, degree: int, reference_radius: float) -> tuple[np.ndarray, float]:
-    """Least-squares coefficients (3 pairs, basis) and the RMS residual (T) of the fit."""
+    """Least-squares coefficients (3 pairs, basis) and the RMS residual (T) of the fit, over
+    every current vector at every probe position."""
+    v, p = len(m.currents), len(m.positions)
+    return fit_rows(
+        np.tile(m.positions, (v, 1)),
+        np.repeat(m.currents, p, axis=0),
+        m.fields.reshape(-1, 3),
+        degree,
+        reference_radius,
+    )
+
+
+def fit_rows(
+    positions: np.ndarray,
+    currents: np.ndarray,
+    fields: np.ndarray,
+    degree: int,
+    reference_radius: float,
+) -> tuple[np.ndarray, float]:
+    """The same fit over rows of (position (3,), currents (3,), field (3,)), any currents
+    on at once: Eq. 11 is linear in the currents, so each row's field is Σ_j I_j β_j(p)."""
     basis = np.einsum(
-        "pm,mik->pik", monomials(m.positions / reference_radius, degree - 1), field_basis(degree)
+        "pm,mik->pik", monomials(positions / reference_radius, degree - 1), field_basis(degree)
     )
     # B(p, I) = Σ_j I_j Σ_k c_jk G_k(p): one row per measured component, one column per (j, k).
-    design = np.einsum("vj,pik->vpijk", m.currents, basis).reshape(m.fields.size, -1)
+    design = np.einsum("nj,nik->nijk", currents, basis).reshape(fields.size, -1)
     scale = np.linalg.norm(design, axis=0)  # equilibrates the columns across degrees
-    solution, *_ = np.linalg.lstsq(design / scale, m.fields.ravel(), rcond=None)
+    solution, *_ = np.linalg.lstsq(design / scale, fields.ravel(), rcond=None)
     coefficients = (solution / scale).reshape(3, -1)
-    residual = design @ coefficients.ravel() - m.fields.ravel()
+    residual = design @ coefficients.ravel() - fields.ravel()
     return coefficients, float(np.sqrt(np.mean(residual**2)))
 
 
@@ -171,6 +194,7 @@ class _File(BaseModel):
     workspace_radius_m: Metres
     workspace_height_m: Metres
     residual_rms_T: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False)]
+    source: Text = "synthetic"
     coefficients_T_per_A: Annotated[
         list[Annotated[list[Coefficient], Field(max_length=basis_size(MAX_DEGREE))]],
         Field(min_length=3, max_length=3),
@@ -203,6 +227,8 @@ def save_calibration(c: Calibration, path: Path, overwrite: bool = False) -> Non
         "residual_rms_T": c.residual_rms,
         "coefficients_T_per_A": f.coefficients.tolist(),
     }
+    if c.source != "synthetic":  # synthetic files stay as they were written before the key
+        document["source"] = c.source
     try:
         _File.model_validate(document)
     except ValidationError as error:
@@ -247,7 +273,7 @@ def read_calibration(path: str | Path | None = None, strict: bool = False) -> Ca
     plan = CalibrationPlan(
         p.degree, p.points, p.current_vectors, p.probe_noise_T, p.position_error_m, p.seed
     )
-    return Calibration(field, plan, f.coils_name, f.coils_sha256, f.residual_rms_T)
+    return Calibration(field, plan, f.coils_name, f.coils_sha256, f.residual_rms_T, f.source)
 
 
 def _read_json(path: Path) -> object:

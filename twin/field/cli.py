@@ -44,13 +44,33 @@ def fit(
     replace_shipped: Annotated[
         bool, typer.Option("--replace-shipped", help="Rewrite the shipped calibration instead.")
     ] = False,
+    measurements: Annotated[
+        Path | None,
+        typer.Option(
+            help="A lab's probe CSV (x_mm,y_mm,z_mm,I1_A,I2_A,I3_A,Bx_mT,By_mT,Bz_mT) to fit "
+            "instead of synthetic data; --seed then picks the held-out rows."
+        ),
+    ] = None,
+    hold_out: Annotated[
+        float, typer.Option("--hold-out", help="Share of the measured rows held out of the fit.")
+    ] = 0.2,
+    as_json: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")] = False,
 ) -> None:
-    """(Re)build the calibration: synthetic probe measurements, then a least-squares fit."""
+    """(Re)build the calibration: probe measurements (synthetic, or a lab's), then a fit."""
     from twin.field.calibration import DEFAULT_FILE, CalibrationPlan, calibrate, save_calibration
     from twin.field.coils import load_coils
 
     if (out is None) == (not replace_shipped):
         raise TwinError("give --out FILE, or --replace-shipped to rewrite the shipped calibration")
+    if measurements is not None:
+        check_bounds("--hold-out", hold_out, 0.01, 0.9)
+        check_bounds("--seed", seed, 0, 2**32 - 1)
+        path = DEFAULT_FILE if out is None else out
+        atomic.check_replaceable(path, "file", overwrite=replace_shipped)
+        fit_measurements(
+            measurements, degree, hold_out, seed, coils, path, replace_shipped, as_json
+        )
+        return
     check_bounds("--points", points, 1, MAX_POINTS)
     check_bounds("--current-vectors", current_vectors, 3, 1000)
     check_bounds("--degree", degree, 1, 12)
@@ -67,6 +87,36 @@ def fit(
     typer.echo(
         f"wrote {path}: degree {degree}, {points} points × {current_vectors} current vectors, "
         f"RMS residual {1e3 * calibration.residual_rms:.4f} mT"
+    )
+
+
+def fit_measurements(
+    measurements: Path,
+    degree: int,
+    hold_out: float,
+    seed: int,
+    coils: Path | None,
+    path: Path,
+    overwrite: bool,
+    as_json: bool,
+) -> None:
+    from twin.field.calibration import save_calibration
+    from twin.field.coils import load_coils
+    from twin.field.measured import fit_measured, read_probe_data
+
+    system = load_coils(coils)
+    result = fit_measured(read_probe_data(measurements, system), system, degree, hold_out, seed)
+    save_calibration(result.calibration, path, overwrite=overwrite)
+    report = {"degree": degree, "fitted_rows": result.fitted_rows, **result.report}
+    if as_json:
+        typer.echo(json.dumps({"file": str(path), **report}, indent=2))
+        return
+    typer.echo(
+        f"wrote {path}: degree {degree}, fitted to {result.fitted_rows} measured rows, "
+        f"RMS residual {1e3 * result.calibration.residual_rms:.4f} mT\n"
+        f"  held-out {report['held_out_rows']} rows: |B| error RMS "
+        f"{report['rms_error_percent']:.3f} %   max {report['max_error_percent']:.3f} %   "
+        f"RMS {report['rms_error_mT']:.4f} mT"
     )
 
 

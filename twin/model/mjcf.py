@@ -87,6 +87,22 @@ def base_position(length: float, configuration: Configuration) -> np.ndarray:
     return -length * axis
 
 
+def tilted_mount(
+    configuration: Configuration, length: float, base_tilt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The base's orientation (quat) and position with a mounting error of `base_tilt` rad
+    about world y, pivoting about the workspace centre (the straight tube's tip stays there).
+    The one definition of the tilt: the plant's mount and the quasi-static model's base
+    (`twin.quasistatic.build_kinematics`, which a calibration fits it on) both use it."""
+    tilt = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(tilt, np.array([0.0, 1.0, 0.0]), base_tilt)
+    quat = np.zeros(4)
+    mujoco.mju_mulQuat(quat, tilt, mount_quat(configuration))
+    position = np.zeros(3)
+    mujoco.mju_rotVecQuat(position, base_position(length, configuration), tilt)
+    return quat, position
+
+
 STAGE_STROKE = 0.1  # m of travel, ±50 mm about the tube's nominal base
 STAGE_GAIN = 200.0  # N/m: the slide's position servo ...
 STAGE_DAMPING = 5.0  # N·s/m ... overdamped on the ~7 g it carries: a ~25 ms lag
@@ -134,13 +150,7 @@ class Mount:
     tube_length: float
 
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
-        tilt = np.zeros(4)
-        mujoco.mju_axisAngle2Quat(tilt, np.array([0.0, 1.0, 0.0]), self.base_tilt)
-        quat = np.zeros(4)
-        mujoco.mju_mulQuat(quat, tilt, mount_quat(self.configuration))
-        position = np.zeros(3)
-        untilted = base_position(self.tube_length, self.configuration)
-        mujoco.mju_rotVecQuat(position, untilted, tilt)
+        quat, position = tilted_mount(self.configuration, self.tube_length, self.base_tilt)
         mount = spec.worldbody.add_body(name=names.MOUNT, pos=position, quat=quat)
         mount.add_geom(
             name=names.HOLDER,

@@ -113,11 +113,12 @@ class QuasiStaticModel:
         configuration: Configuration = "vertical",
         *,
         moment_scale: float = 1.0,
+        base_tilt: float = 0.0,
         gravity: np.ndarray = GRAVITY,
         tolerance: float = TOLERANCE,
         max_iterations: int = MAX_ITERATIONS,
     ) -> None:
-        self.kin: Kinematics = build_kinematics(chain, fidelity, configuration)
+        self.kin: Kinematics = build_kinematics(chain, fidelity, configuration, base_tilt)
         self.moment_scale = moment_scale
         self.gravity = np.asarray(gravity, dtype=float)
         self.tolerance = tolerance

@@ -18,7 +18,7 @@ import numpy as np
 
 from twin.errors import TwinError
 from twin.model.chain import Chain, Fidelity
-from twin.model.mjcf import Configuration, mount_position, mount_quat
+from twin.model.mjcf import Configuration, tilted_mount
 
 # Angle slots of a joint, in the order of Eq. 15 and of the MuJoCo hinges.
 BETA, GAMMA, ALPHA = 0, 1, 2
@@ -62,9 +62,13 @@ class Kinematics:
 
 
 def build_kinematics(
-    chain: Chain, fidelity: Fidelity = "spherical", configuration: Configuration = "vertical"
+    chain: Chain,
+    fidelity: Fidelity = "spherical",
+    configuration: Configuration = "vertical",
+    base_tilt: float = 0.0,
 ) -> Kinematics:
-    """Arrays of `chain`, mounted as the MuJoCo model mounts it (`twin.model.mjcf`)."""
+    """Arrays of `chain`, mounted as the MuJoCo model mounts it (`twin.model.mjcf`), with
+    the base tilted by `base_tilt` rad as `ModelOptions.base_tilt` tilts the plant's."""
     if fidelity not in ("spherical", "planar"):
         raise TwinError(f"unknown fidelity '{fidelity}' — use 'spherical' or 'planar'")
     joints, slots, stiffness, primary, limit = [], [], [], [], []
@@ -79,11 +83,12 @@ def build_kinematics(
             primary.append(slot == primary_slot)
             limit.append(flexure.limit if slot == primary_slot else np.inf)
     starts = chain.link_starts
+    mount, position = tilted_mount(configuration, chain.length, base_tilt)
     return Kinematics(
         fidelity=fidelity,
         pitch=chain.pitch,
-        base_rotation=quat_to_matrix(mount_quat(configuration)),
-        base_position=np.asarray(mount_position(chain, configuration), dtype=float),
+        base_rotation=quat_to_matrix(mount),
+        base_position=position,
         dof_joint=np.array(joints),
         dof_slot=np.array(slots),
         dof_index=3 * np.array(joints) + np.array(slots),

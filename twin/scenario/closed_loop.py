@@ -64,7 +64,7 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     )
 
     def model() -> QuasiStaticModel:
-        return QuasiStaticModel(parts.nominal, scenario.fidelity, scenario.configuration)
+        return parts.quasi_static(scenario)
 
     tip = model().solve(uniform_field(np.zeros(3))).magnet_positions[0]
     check_path_in_workspace(c, parts.coils, rotation)
@@ -99,7 +99,9 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         targets,
         Gains(c.kp_Nm_per_rad_s, c.ki_Nm_per_rad_s2),
         dt=control_period,
-        dipole=parts.nominal.magnet_count * parts.nominal.dipole_moment,
+        dipole=parts.nominal.magnet_count
+        * parts.nominal.dipole_moment
+        * parts.model_parameters.moment_scale,
         hold_field=c.hold_field_mT * 1e-3,
         max_field=c.max_field_mT * 1e-3,
         base_rotation=rotation,

@@ -16,14 +16,14 @@ from twin.estimator.model import ModelEstimator
 from twin.field import FieldSource
 from twin.loop import Controller, SimLoop
 from twin.model.mjcf import mount_rotation
-from twin.quasistatic import QuasiStaticModel, uniform_field
+from twin.quasistatic import uniform_field
 from twin.scenario.checks import check_feasible, check_path_in_workspace
 from twin.scenario.parts import Parts
 from twin.scenario.schema import ClosedLoop, Scenario, Trajectory
 
 
 def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
-    model = QuasiStaticModel(parts.nominal, scenario.fidelity, scenario.configuration)
+    model = parts.quasi_static(scenario)
     if isinstance(scenario.control, Trajectory):
         rotation = mount_rotation(scenario.configuration)
         check_path_in_workspace(scenario.control, parts.coils, rotation)

@@ -22,6 +22,7 @@ from twin.phantoms import names as phantom_names
 from twin.plant import Plant, StageDrive
 from twin.plant.plant import rest_pose
 from twin.quasistatic import QuasiStaticModel, uniform_field
+from twin.scenario.model import ModelParameters, build_model, model_chain
 from twin.scenario.schema import Scenario
 from twin.sensors import RenderedStereo
 from twin.sensors.camera import TipCamera
@@ -32,12 +33,20 @@ class Parts:
     """What every kind of scenario is built from."""
 
     design: Design
-    nominal: Chain  # what the model and controller believe
+    nominal: Chain  # what the model and controller believe (the design, [model]'s stiffness)
     plant: Plant  # the truth, with the scenario's mismatch
     field_map: FieldSource  # the fitted map the controller and model use
     coils: CoilSystem
     walls: Walls  # the phantoms' collider representation and the contact limits
     cameras: tuple[TipCamera | RenderedStereo, ...]  # rendering sensors, already in the scene
+    model_parameters: ModelParameters  # the scenario's [model]: what the twin believes
+
+    def quasi_static(self, scenario: Scenario) -> QuasiStaticModel:
+        """A fresh quasi-static model as the twin believes the rig: the nominal chain with
+        the [model] section's moment and base tilt."""
+        return build_model(
+            self.nominal, scenario.fidelity, scenario.configuration, self.model_parameters
+        )
 
     @property
     def limits(self) -> np.ndarray:
@@ -87,7 +96,8 @@ def build_parts(scenario: Scenario) -> Parts:
         rest_shape=rest.q,
         stage=stage,
     )
-    nominal = build_chain(design, magnet_count=scenario.magnets)
+    model_parameters = scenario.model.parameters()
+    nominal = model_chain(design, scenario.magnets, model_parameters)
     walls = Walls(
         "; ".join(
             f"{section.label}: {part.phantom.metadata['collider']['representation']}"
@@ -96,7 +106,7 @@ def build_parts(scenario: Scenario) -> Parts:
         depth_limit=scenario.contact.penetration_limit_mm * 1e-3,
         force_limit=scenario.contact.force_limit_N,
     )
-    return Parts(design, nominal, plant, field_map, coils, walls, cameras)
+    return Parts(design, nominal, plant, field_map, coils, walls, cameras, model_parameters)
 
 
 def check_in_workspace(label: str, points: np.ndarray, coils: CoilSystem) -> None:

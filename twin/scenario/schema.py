@@ -27,6 +27,7 @@ from twin.errors import TwinError
 from twin.estimator.fusion import Noise
 from twin.model.mjcf import STAGE_STROKE
 from twin.plant import StageDrive
+from twin.scenario.model import ModelParameters
 from twin.sensors import FbgConfig, RenderedStereo, RenderedStereoConfig, VisionConfig
 from twin.sensors.camera import TipCamera, TipCameraConfig
 
@@ -246,10 +247,24 @@ class Mismatch(_Strict):
         """The plant's design: stiffness through E (Eq. 6 is linear in it), mass through
         density."""
         return replace(
-            design,
-            E=design.E * self.stiffness_scale,
+            design.with_stiffness_scale(self.stiffness_scale),
             density=design.density * self.mass_scale,
             magnets=replace(design.magnets, mass=design.magnets.mass * self.mass_scale),
+        )
+
+
+class ModelSection(_Strict):
+    """The twin's own model of the rig (estimator, planner, controller) relative to the design;
+    `twin calibrate` writes this section. `[mismatch]` says how the simulated rig departs from
+    the design; this says what the twin believes about it (defaults: the design as drawn)."""
+
+    stiffness_scale: Scale = 1.0
+    moment_scale: Scale = 1.0
+    base_tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+
+    def parameters(self) -> ModelParameters:
+        return ModelParameters(
+            self.stiffness_scale, self.moment_scale, math.radians(self.base_tilt_deg)
         )
 
 
@@ -400,6 +415,7 @@ class Scenario(_Strict):
     control: Trajectory | Schedule | ClosedLoop = Field(discriminator="kind")
     rates: Rates = Rates()
     mismatch: Mismatch = Mismatch()
+    model: ModelSection = ModelSection()
     sensors: Sensors = Sensors()
     fusion: Fusion = Fusion()
     stage: StageSection | None = None

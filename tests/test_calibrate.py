@@ -1,0 +1,272 @@
+"""`twin calibrate`: the model's stiffness scale, moment scale and base tilt fitted to
+measurements made on a rig with a hidden mismatch.
+
+The rig is the MuJoCo plant (`build_parts` with the scenario's `[mismatch]`: E ×1.25, dipole
+×0.7, mount tilted 0.5°), settled under each held set of currents (~0.2 s of wall time per
+row), read through 0.3 mm of Gaussian noise per coordinate. The field set: horizontal tube,
+fields up to 25 mT mostly upwards (against gravity) with ±8 mT sideways, so the tube is bent
+both ways by both loads and few flexures sit on their stops; shape points at every segment
+end, as a stereo rig gives them — from the tip alone the tilt is not identified (σ ≈ 0.2°).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.calibration.fit import Predictor, Setup
+from twin.calibration.measurements import CURRENTS, FIELDS, TIP, read_measurements
+from twin.cli import run_cli
+from twin.model.mjcf import mount_position
+from twin.scenario.model import ModelParameters, model_chain
+from twin.scenario.parts import build_parts
+from twin.scenario.run import prepare
+from twin.scenario.schema import load_scenario
+
+TRUTH = {"stiffness_scale": 1.25, "moment_scale": 0.7, "base_tilt_deg": 0.5}
+NOISE = 0.3e-3  # m, per coordinate
+FIT_ROWS, HELD_OUT_ROWS = 40, 12
+SCENARIO = f"""name = "rig"
+configuration = "horizontal"
+magnets = 3
+duration_s = 4
+
+[control]
+kind = "currents"
+points = [[0, 0, 0, 0], [4, 5, 0, 5]]
+
+[mismatch]  # the rig: what calibration must find
+stiffness_scale = {TRUTH["stiffness_scale"]}
+moment_scale = {TRUTH["moment_scale"]}
+base_tilt_deg = {TRUTH["base_tilt_deg"]}
+"""
+
+
+def _settle(plant, currents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's tip and segment ends at rest under held currents (from the last shape)."""
+    plant.set_currents(currents)
+    for steps in range(50, 4001, 50):
+        for _ in range(50):
+            plant.step()
+        if steps >= 200 and np.abs(plant.data.qvel).max() < 1e-5:
+            break
+    else:
+        raise AssertionError("the plant did not come to rest")
+    state = plant.state()
+    return state.tip_position, state.segment_positions
+
+
+def _csv(currents: np.ndarray, tips: np.ndarray, shapes: np.ndarray | None) -> str:
+    header = [*CURRENTS, *TIP]
+    columns = [currents, 1e3 * tips]
+    if shapes is not None:
+        header += [f"seg{i + 1}_{a}_mm" for i in range(shapes.shape[1]) for a in "xyz"]
+        columns.append(1e3 * shapes.reshape(len(shapes), -1))
+    table = np.hstack(columns)
+    return "\n".join([",".join(header), *(",".join(f"{v:.6f}" for v in row) for row in table)])
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    folder = tmp_path_factory.mktemp("rig")
+    scenario_path = folder / "rig.toml"
+    scenario_path.write_text(SCENARIO)
+    scenario = load_scenario(scenario_path)
+    parts = build_parts(scenario)
+    rng = np.random.default_rng(11)
+    n = FIT_ROWS + HELD_OUT_ROWS
+    fields = np.column_stack(
+        [rng.uniform(-8e-3, 8e-3, n), rng.uniform(-8e-3, 8e-3, n), rng.uniform(0, 25e-3, n)]
+    )
+    beta = parts.field_map.unit_field(np.zeros((1, 3)))[0]
+    currents = np.linalg.solve(beta, fields.T).T  # these fields at the workspace centre
+    settled = [_settle(parts.plant, c) for c in currents]
+    tips = np.array([t for t, _ in settled]) + rng.normal(0, NOISE, (n, 3))
+    shapes = np.array([s for _, s in settled])
+    shapes = shapes + rng.normal(0, NOISE, shapes.shape)
+    fit = slice(0, FIT_ROWS)
+    csv = folder / "measurements.csv"
+    csv.write_text(_csv(currents[fit], tips[fit], shapes[fit]))
+    return {
+        "folder": folder,
+        "scenario": scenario_path,
+        "csv": csv,
+        "parts": parts,
+        "held_out": (currents[FIT_ROWS:], tips[FIT_ROWS:]),
+        "rows": (currents, tips, shapes),
+    }
+
+
+@pytest.fixture(scope="module")
+def calibrated(rig: dict) -> dict:
+    out = rig["folder"] / "calibrated"
+    args = ["calibrate", str(rig["csv"]), "--scenario", str(rig["scenario"]), "--out", str(out)]
+    assert run_cli(args) == 0
+    return {"out": out, "doc": json.loads((out / "calibration.json").read_text())}
+
+
+def test_the_fit_recovers_the_hidden_mismatch(calibrated: dict) -> None:
+    doc = calibrated["doc"]
+    p = doc["parameters"]
+    print({key: (p[key]["value"], p[key]["sigma"]) for key in TRUTH}, doc["fit_seconds"])
+    for key in ("stiffness_scale", "moment_scale"):
+        assert abs(p[key]["value"] / TRUTH[key] - 1) < 0.03, key
+    assert abs(p["base_tilt_deg"]["value"] - TRUTH["base_tilt_deg"]) < 0.1
+    for key in TRUTH:  # the reported 1σ is honest: the truth lies within 4 of them
+        assert p[key]["sigma"] > 0 and abs(p[key]["value"] - TRUTH[key]) < 4 * p[key]["sigma"]
+    assert doc["condition_normalised_JtJ"] < 100  # the field set separates the three keys
+    errors = doc["tip_error_mm"]
+    assert errors["rms_after"] < 0.7 < 3 < errors["rms_before"]  # noise: 0.3·√3 = 0.52 mm
+    assert doc["unconverged_solves_after"] == 0
+    assert doc["fit_seconds"] < 10
+
+
+def test_the_outputs_are_written_whole(calibrated: dict) -> None:
+    out = calibrated["out"]
+    names = {p.name for p in out.iterdir()}
+    assert {"calibration.json", "residuals.csv", "tip_errors.png", "tips.png"} <= names
+    rows = (out / "residuals.csv").read_text().splitlines()
+    assert rows[0].startswith("row,tip_error_before_mm,tip_error_after_mm")
+    after = np.array([float(r.split(",")[2]) for r in rows[1:]])
+    before = np.array([float(r.split(",")[1]) for r in rows[1:]])
+    assert len(after) == FIT_ROWS and after.mean() < before.mean() / 3
+
+
+def test_the_calibrated_model_predicts_held_out_fields(rig: dict, calibrated: dict) -> None:
+    parts = rig["parts"]
+    scenario = load_scenario(rig["scenario"])
+    currents, tips = rig["held_out"]
+    p = calibrated["doc"]["parameters"]
+    fitted = ModelParameters(
+        p["stiffness_scale"]["value"],
+        p["moment_scale"]["value"],
+        math.radians(p["base_tilt_deg"]["value"]),
+    )
+    setup = Setup(parts.design, 3, scenario.fidelity, scenario.configuration, parts.field_map)
+    chain = model_chain(parts.design, 3, ModelParameters())
+    held = rig["folder"] / "held_out.csv"
+    held.write_text(_csv(currents, tips, None))
+    m = read_measurements(held, chain, chain_base(chain, scenario), parts.coils, parts.field_map)
+    errors = {}
+    for name, parameters in (("before", ModelParameters()), ("after", fitted)):
+        errors[name] = Predictor(setup, m)(parameters).tip_errors(m).mean()
+    print({k: 1e3 * v for k, v in errors.items()})
+    assert errors["after"] < errors["before"] / 5
+
+
+def chain_base(chain, scenario) -> np.ndarray:
+    return mount_position(chain, scenario.configuration)
+
+
+def test_the_calibrated_scenario_runs_with_the_fitted_model(calibrated: dict) -> None:
+    path = calibrated["out"] / "calibrated_scenario.toml"
+    scenario = load_scenario(path)
+    p = calibrated["doc"]["parameters"]
+    assert scenario.name == "rig_calibrated"
+    assert scenario.mismatch.stiffness_scale == TRUTH["stiffness_scale"]  # the rig is kept
+    for key in TRUTH:
+        assert getattr(scenario.model, key) == p[key]["value"]
+    prepared = prepare(path)  # what `twin run` does before running: it builds
+    parts = build_parts(scenario)
+    model = parts.quasi_static(scenario)
+    nominal = build_parts(load_scenario(path.parent.parent / "rig.toml")).quasi_static(scenario)
+    ratio = model.kin.stiffness / nominal.kin.stiffness
+    assert np.allclose(ratio, p["stiffness_scale"]["value"], rtol=1e-12)
+    assert model.moment_scale == p["moment_scale"]["value"]
+    tilt = np.degrees(np.arccos(np.clip(model.kin.base_rotation[0, 0], -1, 1)))
+    assert tilt == pytest.approx(abs(p["base_tilt_deg"]["value"]), abs=1e-9)
+    assert prepared.scenario == scenario
+
+
+def test_fields_at_the_tip_are_read_as_the_currents_that_make_them(rig: dict) -> None:
+    parts = rig["parts"]
+    scenario = load_scenario(rig["scenario"])
+    currents, tips, _ = rig["rows"]
+    fields = np.array(
+        [
+            parts.field_map.field_and_gradient(t[None], c)[0][0]
+            for c, t in zip(currents, tips, strict=True)
+        ]
+    )
+    path = rig["folder"] / "fields.csv"
+    table = np.hstack([1e3 * fields, 1e3 * tips])
+    header = ",".join([*FIELDS, *TIP])
+    path.write_text(header + "\n" + "\n".join(",".join(f"{v:.9f}" for v in r) for r in table))
+    chain = model_chain(parts.design, 3, ModelParameters())
+    m = read_measurements(path, chain, chain_base(chain, scenario), parts.coils, parts.field_map)
+    assert m.given == "fields" and np.allclose(m.currents, currents, rtol=1e-6, atol=1e-6)
+
+
+def _bad(rig: dict, text: str, tmp_path: Path, *extra: str) -> tuple[int, Path]:
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    out = tmp_path / "out"
+    code = run_cli(
+        ["calibrate", str(path), "--scenario", str(rig["scenario"]), "--out", str(out), *extra]
+    )
+    return code, out
+
+
+def _rows(rig: dict, n: int = 10) -> list[str]:
+    return rig["csv"].read_text().splitlines()[: n + 1]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda rows: [rows[0].replace("tip_z_mm", "tip_w_mm"), *rows[1:]], "unknown column"),
+        (
+            lambda rows: [
+                rows[0].replace(",tip_z_mm", ""),
+                *[",".join(r.split(",")[:5] + r.split(",")[6:]) for r in rows[1:]],
+            ],
+            "missing column tip_z_mm",
+        ),
+        (
+            lambda rows: [rows[0], rows[1].replace(rows[1].split(",")[3], "nan", 1), *rows[2:]],
+            "not finite",
+        ),
+        (
+            lambda rows: [rows[0], rows[1].replace(rows[1].split(",")[0], "x", 1), *rows[2:]],
+            "not a number",
+        ),
+        (lambda rows: rows[:4], "too few to fit 3 keys"),
+        (lambda rows: [rows[0], *(_scale(r, 3, 6, 1000) for r in rows[1:])], "outside the"),
+        (lambda rows: [rows[0], *(_shift(r, 3, 20) for r in rows[1:])], "beyond its"),
+        (lambda rows: [rows[0], *(_scale(r, 0, 3, 1000) for r in rows[1:])], "exceeds its"),
+    ],
+    ids=["unknown", "missing", "nan", "text", "few", "micrometres", "frame", "milliamps"],
+)
+def test_bad_measurements_are_one_line_and_write_nothing(
+    rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit, message: str
+) -> None:
+    code, out = _bad(rig, "\n".join(edit(_rows(rig))) + "\n", tmp_path)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith("error: ") and "\n" not in err
+    assert message in err, err
+    assert not out.exists()
+
+
+def test_an_unknown_key_is_refused_before_the_fit(
+    rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out = _bad(rig, rig["csv"].read_text(), tmp_path, "--fit", "stiffness_scale,twist")
+    assert code == 2 and "unknown key 'twist'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def _scale(row: str, start: int, stop: int, factor: float) -> str:
+    cells = row.split(",")
+    cells[start:stop] = [f"{float(c) * factor:g}" for c in cells[start:stop]]
+    return ",".join(cells)
+
+
+def _shift(row: str, column: int, mm: float) -> str:
+    """The tip in another frame: 20 mm along x."""
+    cells = row.split(",")
+    cells[column] = f"{float(cells[column]) + mm:g}"
+    return ",".join(cells)

@@ -1,0 +1,101 @@
+"""`twin field fit --measurements`: the coil field fitted to probe readings as a lab takes
+them — one row per reading, the currents mixed — here sampled from the Biot–Savart truth
+with the shipped plan's probe noise (0.05 mT) and position error (0.1 mm)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.cli import run_cli
+from twin.field import BiotSavartField, load_calibration, load_coils
+from twin.field.calibration import read_calibration, sample_cylinder
+from twin.field.measured import CURRENTS, FIELD, POSITION
+from twin.field.validation import compare
+
+ROWS = 3000  # the shipped fit used 600 points × 6 current vectors = 3600 readings
+HEADER = ",".join((*POSITION, *CURRENTS, *FIELD))
+
+
+def _probe_csv(rows: int, seed: int) -> str:
+    coils = load_coils()
+    rng = np.random.default_rng(seed)
+    nominal = sample_cylinder(rows, coils.workspace_radius, coils.workspace_height, rng)
+    actual = nominal + rng.normal(0, 1e-4, nominal.shape)
+    currents = coils.current_limits * rng.uniform(-1, 1, (rows, 3))  # all three pairs on
+    fields = np.einsum("nij,nj->ni", BiotSavartField(coils).unit_field(actual), currents)
+    fields += rng.normal(0, 5e-5, fields.shape)
+    table = np.hstack([1e3 * nominal, currents, 1e3 * fields])
+    return HEADER + "\n" + "\n".join(",".join(f"{v:.6f}" for v in row) for row in table) + "\n"
+
+
+@pytest.fixture(scope="module")
+def probe_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("probe") / "probe.csv"
+    path.write_text(_probe_csv(ROWS, seed=5))
+    return path
+
+
+def test_a_fit_to_measurements_recovers_the_shipped_accuracy(
+    probe_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "lab.json"
+    args = ["field", "fit", "--measurements", str(probe_file), "--out", str(out), "--json"]
+    assert run_cli(args) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["held_out_rows"] == round(0.2 * ROWS)
+    assert report["fitted_rows"] == ROWS - report["held_out_rows"]
+    # On held-out readings the error is the probe's own noise, 0.05 mT per component.
+    assert 0.05 * np.sqrt(3) * 0.8 < report["rms_error_mT"] < 0.05 * np.sqrt(3) * 1.3
+    fitted = read_calibration(out)
+    assert fitted.source.startswith(f"measurements {probe_file.name}")
+    coils = load_coils()
+    lab, shipped = compare(fitted.field, coils, 1000), compare(load_calibration(), coils, 1000)
+    print(
+        f"vs truth: measured fit RMS {lab['rms_error_percent']:.3f} % max "
+        f"{lab['max_error_percent']:.3f} %; shipped RMS {shipped['rms_error_percent']:.3f} % "
+        f"max {shipped['max_error_percent']:.3f} %"
+    )
+    assert lab["rms_error_percent"] < 1.5 * shipped["rms_error_percent"]
+    assert lab["max_error_percent"] < 2 * shipped["max_error_percent"]
+
+
+def test_the_held_out_rows_follow_the_seed(
+    probe_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    reports = []
+    for seed, name in ((1, "a"), (1, "b"), (2, "c")):
+        args = ["field", "fit", "--measurements", str(probe_file), "--degree", "4"]
+        assert run_cli([*args, "--seed", str(seed), "--out", str(tmp_path / name), "--json"]) == 0
+        reports.append(json.loads(capsys.readouterr().out))
+    assert reports[0]["rms_error_mT"] == reports[1]["rms_error_mT"]
+    assert reports[0]["rms_error_mT"] != reports[2]["rms_error_mT"]
+
+
+def _rows(n: int) -> list[str]:
+    return _probe_csv(n, seed=9).splitlines()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("\n".join([HEADER.replace(",Bz_mT", ""), *_rows(80)[1:]]), "missing column Bz_mT"),
+        ("\n".join([*_rows(80)[:5], "1,2,3,4,5,6,7,8,nan", *_rows(80)[5:]]), "not finite"),
+        ("\n".join([*_rows(80)[:5], "100,2,3,4,5,6,7,8,9", *_rows(80)[5:]]), "outside the"),
+        ("\n".join(_rows(40)), "needs 63 fitted rows"),
+    ],
+    ids=["missing", "nan", "outside", "few"],
+)
+def test_bad_probe_files_are_one_line_and_write_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    out = tmp_path / "lab.json"
+    assert run_cli(["field", "fit", "--measurements", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and message in err, err
+    assert not out.exists()

@@ -1,0 +1,229 @@
+"""Reading a lab's tip and shape measurements for `twin calibrate` (CSV, mm / A / mT).
+
+Layout: a header row, then one row per held field. Columns, in any order:
+  tip_x_mm, tip_y_mm, tip_z_mm        the measured tip (arc L), in PaCMag's frame
+  I1_A, I2_A, I3_A                     the coil currents — or, instead,
+  Bx_mT, By_mT, Bz_mT                  the field at the measured tip (converted to currents
+                                       through the inverse field map, as a field schedule is)
+  seg<i>_x_mm, seg<i>_y_mm, seg<i>_z_mm  optional: segment i's end point (i = 1..N, arc i·L/N,
+                                       the points the paper's Δd averages), for any subset of i
+Lines starting with '#' are comments. Every way a file can be wrong is one TwinError line
+naming the row or column and the fix; the checks of "units that cannot be right" compare
+positions with the workspace and the tube's reach, and currents with the coils' limits.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin.datafile import read_bytes
+from twin.errors import TwinError
+from twin.field import CoilSystem, FieldSource, currents_for_field
+from twin.model.chain import Chain
+
+TIP = ("tip_x_mm", "tip_y_mm", "tip_z_mm")
+CURRENTS = ("I1_A", "I2_A", "I3_A")
+FIELDS = ("Bx_mT", "By_mT", "Bz_mT")
+SEGMENT = re.compile(r"^seg([1-9][0-9]*)_([xyz])_mm$")
+MAX_ROWS = 10_000
+# A measured point may lie this far beyond the tube's reach from its base: the measurement's
+# noise and the mount's tilt move it, a wrong unit (m, cm, inches) moves it by far more.
+REACH_SLACK = 0.05  # of the arc length
+REACH_MARGIN = 2e-3  # m
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """One row per held field, in SI."""
+
+    source: Path
+    sha256: str
+    given: str  # "currents" or "fields": which columns the file gave
+    currents: np.ndarray  # (n, 3) A (from the fields through the inverse map where given)
+    tips: np.ndarray  # (n, 3) m
+    segments: np.ndarray  # (k,) 0-based indices of the segments with measured end points
+    shapes: np.ndarray  # (n, k, 3) m
+
+    @property
+    def rows(self) -> int:
+        return len(self.tips)
+
+
+def read_measurements(
+    path: Path, chain: Chain, base: np.ndarray, coils: CoilSystem, field_map: FieldSource
+) -> Measurements:
+    """The file at `path`, checked against the tube (`chain`, its base at `base`) and coils."""
+    data = read_bytes(path, "measurements", max_bytes=16 << 20)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise TwinError(f"measurements file {path} is not UTF-8 text: {error.reason}") from None
+    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
+    if not lines:
+        raise TwinError(f"{path} is empty — give a header row and one row per held field")
+    reader = csv.reader(io.StringIO("\n".join(lines)))
+    header = [name.strip() for name in next(reader)]
+    given, measured_segments = _columns(path, header, len(chain.segment_arcs()))
+    rows = list(reader)
+    if not rows:
+        raise TwinError(f"{path} has a header but no measurements — add one row per held field")
+    if len(rows) > MAX_ROWS:
+        raise TwinError(f"{path} has {len(rows)} rows, more than {MAX_ROWS} — split it")
+    table = np.empty((len(rows), len(header)))
+    for r, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise TwinError(
+                f"{path} row {r} has {len(row)} values for {len(header)} columns — "
+                "one value per column"
+            )
+        for c, cell in enumerate(row):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise TwinError(
+                    f"{path} row {r}, column {header[c]}: '{cell.strip()}' is not a number"
+                ) from None
+            if not math.isfinite(value):
+                raise TwinError(
+                    f"{path} row {r}, column {header[c]}: {cell.strip()} is not finite — "
+                    "drop the row or measure it again"
+                )
+            table[r - 2, c] = value
+
+    def pick(names: tuple[str, ...]) -> np.ndarray:
+        return table[:, [header.index(name) for name in names]]
+
+    tips = pick(TIP) * 1e-3
+    segments = np.array(sorted(measured_segments), dtype=int)
+    shapes = np.empty((len(rows), len(segments), 3))
+    for k, i in enumerate(segments):
+        shapes[:, k] = pick(tuple(f"seg{i + 1}_{a}_mm" for a in "xyz")) * 1e-3
+    arcs = chain.segment_arcs()
+    _check_reach(path, tips, chain.length, base, coils, "tip")
+    for k, i in enumerate(segments):
+        _check_reach(path, shapes[:, k], arcs[i], base, coils, f"segment {i + 1}'s end")
+    if given == "currents":
+        currents = pick(CURRENTS)
+        _check_currents(path, currents, coils)
+    else:
+        currents = _currents_for_fields(path, pick(FIELDS) * 1e-3, tips, coils, field_map)
+    return Measurements(
+        Path(path),
+        hashlib.sha256(data).hexdigest(),
+        given,
+        currents,
+        tips,
+        segments,
+        shapes,
+    )
+
+
+def _columns(path: Path, header: list[str], n_segments: int) -> tuple[str, set[int]]:
+    """Which columns the header names; anything unknown, repeated or incomplete is refused."""
+    seen: set[str] = set()
+    segments: dict[int, set[str]] = {}
+    for name in header:
+        if name in seen:
+            raise TwinError(f"{path}: column {name} appears twice — keep one")
+        seen.add(name)
+        match = SEGMENT.match(name)
+        if match:
+            index = int(match.group(1))
+            if index > n_segments:
+                raise TwinError(
+                    f"{path}: column {name} names segment {index}, but the tube has "
+                    f"{n_segments} — number the segments 1 to {n_segments} from the base"
+                )
+            segments.setdefault(index - 1, set()).add(match.group(2))
+        elif name not in (*TIP, *CURRENTS, *FIELDS):
+            raise TwinError(
+                f"{path}: unknown column '{name}' — use {', '.join(TIP)}, then "
+                f"{', '.join(CURRENTS)} or {', '.join(FIELDS)}, and optionally seg<i>_x_mm, "
+                "seg<i>_y_mm, seg<i>_z_mm"
+            )
+    missing = [name for name in TIP if name not in seen]
+    if missing:
+        raise TwinError(f"{path}: missing column {missing[0]} — the measured tip is needed")
+    has_currents, has_fields = (any(n in seen for n in group) for group in (CURRENTS, FIELDS))
+    if has_currents == has_fields:
+        which = "both" if has_currents else "neither"
+        raise TwinError(
+            f"{path} gives {which} of the currents ({', '.join(CURRENTS)}) and the fields "
+            f"({', '.join(FIELDS)}) — give exactly one set"
+        )
+    group = CURRENTS if has_currents else FIELDS
+    missing = [name for name in group if name not in seen]
+    if missing:
+        raise TwinError(f"{path}: missing column {missing[0]} — give all three of {group}")
+    for index, axes in segments.items():
+        if axes != {"x", "y", "z"}:
+            absent = sorted({"x", "y", "z"} - axes)[0]
+            raise TwinError(
+                f"{path}: missing column seg{index + 1}_{absent}_mm — a shape point needs x, y, z"
+            )
+    return ("currents" if has_currents else "fields"), set(segments)
+
+
+def _check_reach(
+    path: Path, points: np.ndarray, arc: float, base: np.ndarray, coils: CoilSystem, what: str
+) -> None:
+    # The tip works inside the workspace; the tube's base half may lie outside it.
+    outside = ~coils.contains(points) if what == "tip" else np.zeros(len(points), bool)
+    if outside.any():
+        row = int(np.argmax(outside))
+        raise TwinError(
+            f"{path} row {row + 2}: the {what} at {_mm(points[row])} mm is outside the "
+            f"{coils.name} workspace — positions must be in mm in {coils.name}'s frame"
+        )
+    distance = np.linalg.norm(points - base, axis=1)
+    reach = arc * (1 + REACH_SLACK) + REACH_MARGIN
+    if (distance > reach).any():
+        row = int(np.argmax(distance > reach))
+        raise TwinError(
+            f"{path} row {row + 2}: the {what} at {_mm(points[row])} mm is "
+            f"{1e3 * distance[row]:.1f} mm from the tube's base at {_mm(base)} mm, beyond its "
+            f"{1e3 * arc:.1f} mm of tube — check the units (mm) and the frame (PaCMag's)"
+        )
+
+
+def _check_currents(path: Path, currents: np.ndarray, coils: CoilSystem) -> None:
+    limits = coils.current_limits
+    over = np.abs(currents) > limits
+    if over.any():
+        row, pair = (int(i) for i in np.argwhere(over)[0])
+        raise TwinError(
+            f"{path} row {row + 2}: {currents[row, pair]:g} A on pair {pair + 1} exceeds its "
+            f"{limits[pair]:g} A limit — currents must be in A"
+        )
+
+
+def _currents_for_fields(
+    path: Path,
+    fields: np.ndarray,
+    tips: np.ndarray,
+    coils: CoilSystem,
+    field_map: FieldSource,
+) -> np.ndarray:
+    """The currents that make each row's field at its measured tip (the inverse field map)."""
+    currents = np.empty_like(fields)
+    for row, (B, tip) in enumerate(zip(fields, tips, strict=True)):
+        result = currents_for_field(field_map, B, tip, coils.current_limits)
+        if result.saturated:
+            raise TwinError(
+                f"{path} row {row + 2}: |B| = {1e3 * np.linalg.norm(B):.1f} mT at the tip "
+                f"needs {1 / result.scale:.2g}× the coils' current limits — fields must be in mT"
+            )
+        currents[row] = result.currents
+    return currents
+
+
+def _mm(point: np.ndarray) -> str:
+    return "(" + ", ".join(f"{1e3 * v:.1f}" for v in point) + ")"

@@ -1,0 +1,164 @@
+"""The coil field fitted to a lab's own probe measurements (`twin field fit --measurements`).
+
+CSV, a header row then one row per reading, columns in any order: the probe position
+`x_mm, y_mm, z_mm` in PaCMag's frame, the currents `I1_A, I2_A, I3_A` (any number of them on
+at once: Eq. 11 is linear in the currents) and the reading `Bx_mT, By_mT, Bz_mT`. Lines
+starting with '#' are comments. A seeded share of the rows is held out of the fit and the
+fitted map is scored on it as `twin field validate` scores it against the truth: the error's
+norm relative to |B| row by row, RMS and max, in percent (and the RMS in mT).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin.datafile import read_bytes
+from twin.errors import TwinError
+from twin.field.calibration import MAX_DEGREE, Calibration, CalibrationPlan, fit_rows
+from twin.field.coils import CoilSystem
+from twin.field.fitted import FittedField
+from twin.field.harmonic import basis_size
+
+POSITION = ("x_mm", "y_mm", "z_mm")
+CURRENTS = ("I1_A", "I2_A", "I3_A")
+FIELD = ("Bx_mT", "By_mT", "Bz_mT")
+MAX_ROWS = 200_000  # ~20 MB of CSV, a 1e8-cell least-squares problem at degree 7
+
+
+@dataclass(frozen=True)
+class ProbeData:
+    source: Path
+    sha256: str
+    positions: np.ndarray  # (n, 3) m
+    currents: np.ndarray  # (n, 3) A
+    fields: np.ndarray  # (n, 3) T
+
+
+@dataclass(frozen=True)
+class MeasuredFit:
+    calibration: Calibration
+    fitted_rows: int
+    held_out_rows: int
+    report: dict[str, float]
+
+
+def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
+    data = read_bytes(path, "measurements", max_bytes=64 << 20)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise TwinError(f"measurements file {path} is not UTF-8 text: {error.reason}") from None
+    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
+    if not lines:
+        raise TwinError(f"{path} is empty — give a header row and one row per probe reading")
+    reader = csv.reader(io.StringIO("\n".join(lines)))
+    header = [name.strip() for name in next(reader)]
+    for name in header:
+        if name not in (*POSITION, *CURRENTS, *FIELD):
+            raise TwinError(
+                f"{path}: unknown column '{name}' — use {', '.join((*POSITION, *CURRENTS, *FIELD))}"
+            )
+        if header.count(name) > 1:
+            raise TwinError(f"{path}: column {name} appears twice — keep one")
+    for name in (*POSITION, *CURRENTS, *FIELD):
+        if name not in header:
+            raise TwinError(f"{path}: missing column {name} — add it")
+    rows = list(reader)
+    if len(rows) > MAX_ROWS:
+        raise TwinError(f"{path} has {len(rows)} rows, more than {MAX_ROWS} — thin them out")
+    table = np.empty((len(rows), 9))
+    order = [header.index(name) for name in (*POSITION, *CURRENTS, *FIELD)]
+    for r, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise TwinError(
+                f"{path} row {r} has {len(row)} values for {len(header)} columns — "
+                "one value per column"
+            )
+        for c, column in enumerate(order):
+            cell = row[column]
+            try:
+                value = float(cell)
+            except ValueError:
+                raise TwinError(
+                    f"{path} row {r}, column {header[column]}: '{cell.strip()}' is not a number"
+                ) from None
+            if not math.isfinite(value):
+                raise TwinError(
+                    f"{path} row {r}, column {header[column]}: {cell.strip()} is not finite — "
+                    "drop the row or measure it again"
+                )
+            table[r - 2, c] = value
+    positions = table[:, :3] * 1e-3
+    outside = ~coils.contains(positions)
+    if outside.any():
+        bad = int(np.argmax(outside))
+        x, y, z = table[bad, :3]
+        raise TwinError(
+            f"{path} row {bad + 2}: the probe at ({x:g}, {y:g}, {z:g}) mm is outside the "
+            f"{coils.name} workspace — positions must be in mm in its frame, inside it"
+        )
+    return ProbeData(
+        Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], table[:, 6:] * 1e-3
+    )
+
+
+def fit_measured(
+    data: ProbeData, coils: CoilSystem, degree: int, hold_out: float, seed: int
+) -> MeasuredFit:
+    """Fit `degree` on all rows but a seeded `hold_out` share; score the map on that share."""
+    if not 1 <= degree <= MAX_DEGREE:
+        raise TwinError(f"--degree must be between 1 and {MAX_DEGREE} (got {degree})")
+    n = len(data.positions)
+    held = round(hold_out * n)
+    fitted = n - held
+    unknowns = basis_size(degree)  # per pair; each row gives 3 components of Σ_j I_j β_j
+    if fitted < unknowns or held < 1:
+        raise TwinError(
+            f"{data.source} has {n} rows: degree {degree} needs {unknowns} fitted rows (3 "
+            f"pairs × {unknowns} coefficients, 3 components a row) plus a held-out share of "
+            f"{hold_out:g} of at least one row — measure more or lower --degree"
+        )
+    order = np.random.default_rng(seed).permutation(n)
+    fit_rows_, held_rows = order[:fitted], order[fitted:]
+    currents = data.currents[fit_rows_]
+    if np.linalg.matrix_rank(currents) < 3:
+        raise TwinError(
+            f"{data.source}: the fitted rows' currents do not excite the three pairs "
+            "independently — measure with each pair on (alone or mixed) too"
+        )
+    coefficients, residual = fit_rows(
+        data.positions[fit_rows_], currents, data.fields[fit_rows_], degree, coils.bounding_radius
+    )
+    if not (np.isfinite(coefficients).all() and np.isfinite(residual)):
+        raise TwinError(f"the fit to {data.source} came out non-finite — check its values")
+    field = FittedField(
+        coefficients, degree, coils.bounding_radius, coils.workspace_radius, coils.workspace_height
+    )
+    plan = CalibrationPlan(degree, fitted, len(np.unique(currents, axis=0)), 0.0, 0.0, seed)
+    source = (
+        f"measurements {data.source.name} (sha256 {data.sha256}): {fitted} rows fitted, "
+        f"{held} held out (seed {seed})"
+    )
+    calibration = Calibration(field, plan, coils.name, coils.sha256, residual, source)
+    return MeasuredFit(calibration, fitted, held, held_out_errors(field, data, held_rows))
+
+
+def held_out_errors(field: FittedField, data: ProbeData, rows: np.ndarray) -> dict[str, float]:
+    """As `validation.compare` scores against the truth: |ΔB| / |B| per row, in percent."""
+    predicted = np.einsum("nij,nj->ni", field.unit_field(data.positions[rows]), data.currents[rows])
+    measured = data.fields[rows]
+    error = np.linalg.norm(predicted - measured, axis=1)
+    relative = 100 * error / np.maximum(np.linalg.norm(measured, axis=1), 1e-12)
+    return {
+        "held_out_rows": len(rows),
+        "rms_error_percent": float(np.sqrt(np.mean(relative**2))),
+        "max_error_percent": float(relative.max()),
+        "rms_error_mT": float(1e3 * np.sqrt(np.mean(error**2))),
+    }

@@ -1,0 +1,44 @@
+"""The twin's own model of the rig: the quasi-static model the estimator, planner and
+controller believe, built from the design and the scenario's `[model]` parameters.
+
+One construction for the scenarios (`build_parts`) and for `twin calibrate`, which fits the
+same parameters: what a calibration reports is what a calibrated scenario then runs with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from twin.design import Design
+from twin.model.chain import Chain, Fidelity, build_chain
+from twin.model.mjcf import Configuration
+from twin.quasistatic import QuasiStaticModel
+
+
+@dataclass(frozen=True)
+class ModelParameters:
+    """The model relative to the design as drawn, in SI (the defaults: the design itself)."""
+
+    stiffness_scale: float = 1.0  # on E, so on every Eq. 6 stiffness
+    moment_scale: float = 1.0  # on the magnets' dipole moment
+    base_tilt: float = 0.0  # rad about world y, as `ModelOptions.base_tilt` tilts the plant
+
+
+def model_chain(design: Design, magnets: int, parameters: ModelParameters) -> Chain:
+    return build_chain(design.with_stiffness_scale(parameters.stiffness_scale), magnets)
+
+
+def build_model(
+    chain: Chain,
+    fidelity: Fidelity,
+    configuration: Configuration,
+    parameters: ModelParameters,
+) -> QuasiStaticModel:
+    """A fresh quasi-static model of `chain` (from `model_chain`) with the moment and tilt."""
+    return QuasiStaticModel(
+        chain,
+        fidelity,
+        configuration,
+        moment_scale=parameters.moment_scale,
+        base_tilt=parameters.base_tilt,
+    )
