@@ -113,11 +113,12 @@ class QuasiStaticModel:
         configuration: Configuration = "vertical",
         *,
         moment_scale: float = 1.0,
+        base_tilt: float = 0.0,
         gravity: np.ndarray = GRAVITY,
         tolerance: float = TOLERANCE,
         max_iterations: int = MAX_ITERATIONS,
     ) -> None:
-        self.kin: Kinematics = build_kinematics(chain, fidelity, configuration)
+        self.kin: Kinematics = build_kinematics(chain, fidelity, configuration, base_tilt)
         self._mounted = self.kin  # the base at the stage's zero
         self.base_offset = 0.0  # m along the base axis (`move_base`)
         self.moment_scale = moment_scale

@@ -11,7 +11,6 @@ from twin.model.mjcf import STAGE_STROKE, mount_position, mount_rotation
 from twin.navigation.autopilot import Autopilot
 from twin.navigation.replay import Recording, ReplayDriver
 from twin.navigation.route import Route, route_to
-from twin.quasistatic import QuasiStaticModel
 from twin.scenario.parts import Parts
 from twin.scenario.schema import Navigation, Scenario
 from twin.sensors import FbgSensor, Fibre, ShapeReconstruction
@@ -48,7 +47,7 @@ def build_navigation(
     reconstruction = ShapeReconstruction(
         Fibre.from_design(parts.design), parts.nominal.length, base, rotation
     )
-    model = QuasiStaticModel(parts.nominal, scenario.fidelity, scenario.configuration)
+    model = parts.quasi_static(scenario)
     estimator = FusionEstimator(
         ModelEstimator(model, parts.field_map),
         reconstruction,
