@@ -278,3 +278,51 @@ def test_every_shipped_navigation_route_starts_in_front_of_the_entry() -> None:
         scenario = load_scenario(SCENARIOS / f"{name}.toml")
         for route in scenario_routes(scenario):
             assert math.isinf(route.radius[0]) and route.length > 0.05
+
+
+def test_the_autopilot_backs_off_when_the_wall_pushes_back_and_then_goes_on() -> None:
+    """A load-cell reading over the limit: the stage set point retreats `back_off` at full
+    speed, then the autopilot pushes on again; the estimate alone drives it."""
+    from twin.loop import Estimate
+    from twin.navigation.autopilot import Autopilot, AutopilotSettings
+    from twin.scenario.parts import build_parts
+
+    scenario = load_scenario(SCENARIOS / "heart_targets.toml")
+    parts = build_parts(scenario)
+    routes = scenario_routes(scenario)
+    settings = AutopilotSettings(field=0.05, force_limit=0.5, back_off=3e-3, speed=5e-3)
+    dt = 0.05
+    pilot = Autopilot(
+        routes, settings, dt, mount_rotation("horizontal"), parts.field_map, parts.limits, 0.0
+    )
+    route = routes[0]
+    tip = route.point_at(30e-3)  # inside the aorta, on the route, pointing along it
+    rotation = np.eye(3)
+
+    def command(t: float, position: float, force: float) -> float:
+        reading = StageReading(t, position, force)
+        estimate = Estimate(
+            time=t,
+            tip_position=tip,
+            tip_rotation=rotation,
+            segment_positions=np.zeros((1, 3)),
+            magnet_positions=tip[None],
+            readings=Readings({STAGE.name: reading}),
+        )
+        target = pilot.update(t, estimate).stage_target
+        assert target is not None
+        return target
+
+    position, targets = 0.0, []
+    for k in range(60):  # 3 s: free, then 0.1 s of a 0.8 N push-back at 1.5 s
+        t = 1.0 + k * dt
+        force = 0.8 if 1.5 <= t < 1.6 else 0.0
+        position = command(t, position, force)  # the stage follows its set point
+        targets.append(position)
+    targets = np.array(targets)
+    times = 1.0 + dt * np.arange(60)
+    assert np.all(np.diff(targets[times < 1.5]) > 0), "it pushes in while the way is free"
+    backing = (times >= 1.5) & (times < 1.5 + 3e-3 / 5e-3)
+    assert np.all(np.diff(targets[backing]) < 0), "it backs off when the wall pushes back"
+    assert targets[backing].min() == pytest.approx(targets[times < 1.5].max() - 3e-3, abs=3e-4)
+    assert targets[-1] > targets[backing].min() + 1e-3, "and then goes on"

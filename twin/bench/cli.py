@@ -55,3 +55,9 @@ def phantom(as_json: JsonFlag = False) -> None:
 def camera(as_json: JsonFlag = False) -> None:
     """Tip camera: render and JPEG ms, headless real-time factor with and without it."""
     _run("camera", as_json)
+
+
+@app.command()
+def navigation(as_json: JsonFlag = False) -> None:
+    """Navigation rehearsal headless (planar, spherical; camera on, off) and the dm_env task."""
+    _run("navigation", as_json)

@@ -24,6 +24,7 @@
               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
               <joint name="f02_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
               <geom name="link03" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+              <site name="fbg0" size="0.0002" pos="0.000833333 0 0"/>
               <body name="link04" pos="0.00166667 0 0">
                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                 <joint name="f03_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -47,11 +48,11 @@
                         <joint name="f07_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                         <geom name="link08" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
                         <site name="segment03" size="0.0002" pos="0.000833333 0 0"/>
-                        <site name="fbg0" size="0.0002"/>
                         <body name="link09" pos="0.00166667 0 0">
                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                           <joint name="f08_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                           <geom name="link09" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                          <site name="fbg1" size="0.0002" pos="0.000833333 0 0"/>
                           <body name="link10" pos="0.00166667 0 0">
                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                             <joint name="f09_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -79,6 +80,7 @@
                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                       <joint name="f14_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                       <geom name="link15" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                      <site name="fbg2" size="0.0002" pos="0.000833333 0 0"/>
                                       <body name="link16" pos="0.00166667 0 0">
                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                         <joint name="f15_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -106,12 +108,12 @@
                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                   <joint name="f20_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                   <geom name="link21" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                  <site name="fbg3" size="0.0002" pos="0.000833333 0 0"/>
                                                   <body name="link22" pos="0.00166667 0 0">
                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                     <joint name="f21_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                     <geom name="link22" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
                                                     <site name="segment10" size="0.0002" pos="0.000833333 0 0"/>
-                                                    <site name="fbg1" size="0.0002" pos="0.00166667 0 0"/>
                                                     <body name="link23" pos="0.00166667 0 0">
                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                       <joint name="f22_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -134,6 +136,7 @@
                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                               <joint name="f26_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                               <geom name="link27" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                              <site name="fbg4" size="0.0002" pos="0.000833333 0 0"/>
                                                               <body name="link28" pos="0.00166667 0 0">
                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                 <joint name="f27_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -161,6 +164,7 @@
                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                           <joint name="f32_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                           <geom name="link33" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                          <site name="fbg5" size="0.0002" pos="0.000833333 0 0"/>
                                                                           <body name="link34" pos="0.00166667 0 0">
                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                             <joint name="f33_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -184,11 +188,11 @@
                                                                                     <joint name="f37_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                     <geom name="link38" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                     <site name="segment18" size="0.0002" pos="0.000833333 0 0"/>
-                                                                                    <site name="fbg2" size="0.0002"/>
                                                                                     <body name="link39" pos="0.00166667 0 0">
                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                       <joint name="f38_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                       <geom name="link39" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                      <site name="fbg6" size="0.0002" pos="0.000833333 0 0"/>
                                                                                       <body name="link40" pos="0.00166667 0 0">
                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                         <joint name="f39_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -216,6 +220,7 @@
                                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                   <joint name="f44_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                   <geom name="link45" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                  <site name="fbg7" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                   <body name="link46" pos="0.00166667 0 0">
                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                     <joint name="f45_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -243,6 +248,7 @@
                                                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                               <joint name="f50_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                               <geom name="link51" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                              <site name="fbg8" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                               <body name="link52" pos="0.00166667 0 0">
                                                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                 <joint name="f51_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -252,7 +258,6 @@
                                                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                   <joint name="f52_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                                   <geom name="link53" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
-                                                                                                                  <site name="fbg3" size="0.0002"/>
                                                                                                                   <body name="link54" pos="0.00166667 0 0">
                                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                     <joint name="f53_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
@@ -271,6 +276,7 @@
                                                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                           <joint name="f56_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                                           <geom name="link57" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                          <site name="fbg9" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                           <body name="link58" pos="0.00166667 0 0">
                                                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                             <joint name="f57_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>

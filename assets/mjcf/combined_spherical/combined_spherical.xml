@@ -30,6 +30,7 @@
               <joint name="f02_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
               <joint name="f02_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
               <geom name="link03" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+              <site name="fbg0" size="0.0002" pos="0.000833333 0 0"/>
               <body name="link04" pos="0.00166667 0 0">
                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                 <joint name="f03_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -63,13 +64,13 @@
                         <joint name="f07_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                         <geom name="link08" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
                         <site name="segment03" size="0.0002" pos="0.000833333 0 0"/>
-                        <site name="fbg0" size="0.0002"/>
                         <body name="link09" pos="0.00166667 0 0">
                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                           <joint name="f08_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                           <joint name="f08_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                           <joint name="f08_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                           <geom name="link09" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                          <site name="fbg1" size="0.0002" pos="0.000833333 0 0"/>
                           <body name="link10" pos="0.00166667 0 0">
                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                             <joint name="f09_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -109,6 +110,7 @@
                                       <joint name="f14_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                       <joint name="f14_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                       <geom name="link15" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                      <site name="fbg2" size="0.0002" pos="0.000833333 0 0"/>
                                       <body name="link16" pos="0.00166667 0 0">
                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                         <joint name="f15_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -148,6 +150,7 @@
                                                   <joint name="f20_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                   <joint name="f20_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                   <geom name="link21" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                  <site name="fbg3" size="0.0002" pos="0.000833333 0 0"/>
                                                   <body name="link22" pos="0.00166667 0 0">
                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                     <joint name="f21_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -155,7 +158,6 @@
                                                     <joint name="f21_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                     <geom name="link22" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
                                                     <site name="segment10" size="0.0002" pos="0.000833333 0 0"/>
-                                                    <site name="fbg1" size="0.0002" pos="0.00166667 0 0"/>
                                                     <body name="link23" pos="0.00166667 0 0">
                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                       <joint name="f22_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
@@ -188,6 +190,7 @@
                                                               <joint name="f26_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                               <joint name="f26_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                               <geom name="link27" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                              <site name="fbg4" size="0.0002" pos="0.000833333 0 0"/>
                                                               <body name="link28" pos="0.00166667 0 0">
                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                 <joint name="f27_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -227,6 +230,7 @@
                                                                           <joint name="f32_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                           <joint name="f32_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                                           <geom name="link33" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                          <site name="fbg5" size="0.0002" pos="0.000833333 0 0"/>
                                                                           <body name="link34" pos="0.00166667 0 0">
                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                             <joint name="f33_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -260,13 +264,13 @@
                                                                                     <joint name="f37_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                                                     <geom name="link38" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                     <site name="segment18" size="0.0002" pos="0.000833333 0 0"/>
-                                                                                    <site name="fbg2" size="0.0002"/>
                                                                                     <body name="link39" pos="0.00166667 0 0">
                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                       <joint name="f38_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                       <joint name="f38_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                       <joint name="f38_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                                                       <geom name="link39" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                      <site name="fbg6" size="0.0002" pos="0.000833333 0 0"/>
                                                                                       <body name="link40" pos="0.00166667 0 0">
                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                         <joint name="f39_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -306,6 +310,7 @@
                                                                                                   <joint name="f44_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                   <joint name="f44_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                                                                   <geom name="link45" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                  <site name="fbg7" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                   <body name="link46" pos="0.00166667 0 0">
                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                     <joint name="f45_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -345,6 +350,7 @@
                                                                                                               <joint name="f50_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                               <joint name="f50_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                                                                               <geom name="link51" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                              <site name="fbg8" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                               <body name="link52" pos="0.00166667 0 0">
                                                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                 <joint name="f51_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -358,7 +364,6 @@
                                                                                                                   <joint name="f52_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                                   <joint name="f52_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                                                                                   <geom name="link53" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
-                                                                                                                  <site name="fbg3" size="0.0002"/>
                                                                                                                   <body name="link54" pos="0.00166667 0 0">
                                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                     <joint name="f53_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
@@ -385,6 +390,7 @@
                                                                                                                           <joint name="f56_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                                           <joint name="f56_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
                                                                                                                           <geom name="link57" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                          <site name="fbg9" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                           <body name="link58" pos="0.00166667 0 0">
                                                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                             <joint name="f57_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
