@@ -205,6 +205,17 @@ class Sample:
 
 
 @dataclass(frozen=True)
+class Decision:
+    """A control tick up to its controller (`SimLoop.run_to_decision` stops there): the
+    truth, the estimate as the estimator made it (the record's), and what the controller
+    is given — the estimate with the tick's readings, unrecorded channels included."""
+
+    truth: PlantState
+    estimate: Estimate
+    seen: Estimate
+
+
+@dataclass(frozen=True)
 class Walls:
     """What the scene's walls are made of, and how deep into them the tube may go: a wall
     force or a penetration means little without the representation it came from."""
@@ -341,6 +352,7 @@ class SimLoop:
         for sensor in self.sensors:
             sensor.reset()
         self._step = 0
+        self._paused: Decision | None = None
         self._readings: dict[str, object] = {}
         self.samples: MutableSequence[Sample] = (
             [] if self.keep_samples is None else deque(maxlen=self.keep_samples)
@@ -360,31 +372,60 @@ class SimLoop:
                     return False
             return True
         finally:
-            self.health.wall_seconds += time.perf_counter() - start
-            self.health.sim_seconds = self.time
-            self.health.mujoco_warnings = self.plant.warnings()
-            self.health.worst_wall_depth = self.plant.worst_wall_depth
+            self._account(start)
 
-    def _tick(self) -> Sample | None:
+    def run_to_decision(self) -> Decision | None:
+        """Advance to the next control tick and stop inside it: its sensors have measured and
+        its estimate is made, its controller not yet asked. An agent outside the loop (the
+        dm_env task, `twin.envs`) decides there, on the same estimate a controller would see,
+        and sets the controller's answer; the next `run` or `run_to_decision` asks it and
+        goes on. None when the run stopped (the plant blew up, the estimator diverged)."""
+        start = time.perf_counter()
+        try:
+            while True:
+                self._tick(pause=True)
+                if self._paused is not None:
+                    return self._paused
+                if self.health.non_finite or self.health.stopped:
+                    return None
+        finally:
+            self._account(start)
+
+    def _account(self, start: float) -> None:
+        self.health.wall_seconds += time.perf_counter() - start
+        self.health.sim_seconds = self.time
+        self.health.mujoco_warnings = self.plant.warnings()
+        self.health.worst_wall_depth = self.plant.worst_wall_depth
+
+    def _tick(self, pause: bool = False) -> Sample | None:
         sample = None
-        due = [s for s in self.sensors if self._step % self._sensor_steps[s.channel.name] == 0]
-        control = self._step % self._control_steps == 0
-        # One read of the plant per tick, shared by the sensors due and the control tick.
-        truth = self.plant.state() if due or control else None
-        if truth is not None:
-            for sensor in due:
-                reading = sensor.measure(truth)
-                self._readings[sensor.channel.name] = reading
-                if reading is not None:
-                    for watcher in self._watchers.get(sensor.channel.name, ()):
-                        watcher(reading)
-            if control:
-                sample = self._control(truth)
+        if self._paused is not None:
+            # the control tick `run_to_decision` stopped in: its controller now, then its step
+            paused, self._paused = self._paused, None
+            sample = self._act(paused)
+        else:
+            due = [s for s in self.sensors if self._step % self._sensor_steps[s.channel.name] == 0]
+            control = self._step % self._control_steps == 0
+            # One read of the plant per tick, shared by the sensors due and the control tick.
+            truth = self.plant.state() if due or control else None
+            if truth is not None:
+                for sensor in due:
+                    reading = sensor.measure(truth)
+                    self._readings[sensor.channel.name] = reading
+                    if reading is not None:
+                        for watcher in self._watchers.get(sensor.channel.name, ()):
+                            watcher(reading)
+                decision = self._estimate(truth) if control else None
+                if decision is not None and pause:
+                    self._paused = decision
+                    return None
+                if decision is not None:
+                    sample = self._act(decision)
         self.plant.step()
         self._step += 1
         return sample
 
-    def _control(self, truth: PlantState) -> Sample | None:
+    def _estimate(self, truth: PlantState) -> Decision | None:
         if not self.plant.is_finite():
             self.health.non_finite = True
             self.health.stopped = "the plant's state became non-finite"
@@ -397,11 +438,16 @@ class SimLoop:
         readings = Readings(self._readings)
         estimate = self.estimator.update(truth.time, readings, truth.currents)
         if not estimate.finite:
-            return self._diverged(truth)
+            self._diverged(truth)
+            return None
         # The controller sees this tick's readings beside the estimate; the record keeps the
         # estimate alone (the readings are in the sample, less its unrecorded channels).
         seen = replace(estimate, readings=readings) if readings else estimate
-        command = self.controller.update(truth.time, seen)
+        return Decision(truth, estimate, seen)
+
+    def _act(self, decision: Decision) -> Sample:
+        truth, estimate, readings = decision.truth, decision.estimate, decision.seen.readings
+        command = self.controller.update(truth.time, decision.seen)
         self.plant.set_currents(command.currents)
         if command.stage_target is not None:
             self.plant.set_stage_target(command.stage_target)
@@ -413,14 +459,13 @@ class SimLoop:
         self._count(sample)
         return sample
 
-    def _diverged(self, truth: PlantState) -> Sample | None:
+    def _diverged(self, truth: PlantState) -> None:
         """A non-finite estimate: stop, or restart the estimator and hold the currents."""
         self.health.diverged_ticks += 1
         if self.stop_on_divergence:
             self.health.stopped = f"the estimator diverged at t = {truth.time:.3f} s"
         else:
             self.estimator.reset()
-        return None
 
     def _count(self, sample: Sample) -> None:
         h = self.health

@@ -29,15 +29,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.controller.programme import RAMP, ramp
-from twin.estimator.angles import tip_angles, tip_axis
-from twin.field import FieldSource, currents_for_field
+from twin.controller.programme import RAMP
+from twin.estimator.angles import tip_angles
+from twin.field import FieldSource
 from twin.loop import Command, Estimate, Target
 from twin.navigation.route import Route
+from twin.navigation.steering import Actuation, Dwell, Steering, clip_tilt
 from twin.sensors.stage import STAGE
 
 NEAR_GAIN = 2.0  # 1/s: the stage's speed per m of the target's distance along the tip axis
-LEAD_LIMIT = math.radians(85)  # the field's angles stay where (θ_y, θ_z) are one-to-one
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,11 @@ class AutopilotSettings:
 
 
 class Autopilot:
-    """A `Controller`: routes (one per target, in order) through the fused estimate."""
+    """A `Controller`: routes (one per target, in order) through the fused estimate.
+
+    `decide` is the autopilot's judgement, in rates (`Steering`); `update` turns it into the
+    command through the same `Actuation` the dm_env task steers with, so the task can be
+    driven by the autopilot's decisions (`twin.envs.AutopilotPolicy`)."""
 
     def __init__(
         self,
@@ -78,29 +82,48 @@ class Autopilot:
         self.settings = settings
         self.dt = dt
         self.base_rotation = base_rotation
-        self.field_model = field_model
-        self.limits = limits
-        self.stage_start = stage_start
+        self.actuation = Actuation(
+            dt,
+            base_rotation,
+            field_model,
+            limits,
+            settings.max_tilt,
+            settings.stroke,
+            stage_start,
+            stage_lead=2 * settings.speed * dt,
+        )
+        self.dwell = Dwell(settings.reach, settings.hold)
         self.reset()
 
     def reset(self) -> None:
         self.current = 0  # index of the route being followed
-        self.field_angles = np.zeros(2)  # (θ_y, θ_z) of the field in the base frame, rad
-        self.stage_set = self.stage_start
+        self.actuation.reset()
+        self.dwell.reset()
         self.backing_until = -math.inf
-        self.backing_from = self.stage_start
-        self.within_since: float | None = None
         self.done_at: list[float] = []  # when the autopilot believed each target reached
+
+    @property
+    def field_angles(self) -> np.ndarray:
+        """(θ_y, θ_z) of the field in the base frame, rad."""
+        return self.actuation.field_angles
+
+    @property
+    def stage_set(self) -> float:
+        """m, where the stage is asked to go."""
+        return self.actuation.stage_set
 
     @property
     def route(self) -> Route:
         return self.routes[min(self.current, len(self.routes) - 1)]
 
     def update(self, time: float, estimate: Estimate) -> Command:
+        return self.actuation.command(time, self.decide(time, estimate), estimate)
+
+    def decide(self, time: float, estimate: Estimate) -> Steering:
+        """This tick's steering; it moves on to the next target once one is reached."""
         s = self.settings
         tip = estimate.tip_position
         stage = estimate.readings.latest(STAGE)
-        position = self.stage_set if stage is None else stage.position
         force = 0.0 if stage is None else stage.force
         self._advance_target(time, tip)
         route = self.route
@@ -109,40 +132,18 @@ class Autopilot:
         wanted = direction_angles(self._aim(route, tip, progress, near), self.base_rotation)
         angles = tip_angles(estimate.tip_rotation, self.base_rotation)
         error = wanted - angles
-        turn = np.clip(s.gain * error, -s.max_rate, s.max_rate) * self.dt
-        lead = np.clip(self.field_angles + turn, -LEAD_LIMIT, LEAD_LIMIT)
-        axis, capped = self._clip(tip_axis(lead, self.base_rotation))
-        field = ramp(time) * s.field * axis
-        result = currents_for_field(
-            self.field_model, field, estimate.magnet_positions[0], self.limits
-        )
-        if not (capped or result.saturated):  # anti-windup, as the PI's
-            self.field_angles = lead
+        rate = np.clip(s.gain * error, -s.max_rate, s.max_rate)
         velocity = self._stage_velocity(time, route, estimate, progress, off, near, error, force)
         velocity = velocity if time >= RAMP else 0.0
-        self.stage_set = float(
-            np.clip(
-                self.stage_set + velocity * self.dt,
-                max(s.stroke[0], position - 2 * s.speed * self.dt),
-                min(s.stroke[1], position + 2 * s.speed * self.dt),
-            )
-        )
-        target = Target(route.end, wanted)
-        return Command(result.currents, field, result.saturated, target, self.stage_set)
+        return Steering(rate, s.field, velocity, Target(route.end, wanted))
 
     def _advance_target(self, time: float, tip: np.ndarray) -> None:
         if self.current >= len(self.routes):
             return
-        s = self.settings
-        if np.linalg.norm(self.route.end - tip) > s.reach:
-            self.within_since = None
-            return
-        if self.within_since is None:
-            self.within_since = time
-        if time - self.within_since >= s.hold:
+        if self.dwell.update(time, float(np.linalg.norm(self.route.end - tip))):
             self.done_at.append(time)
             self.current += 1
-            self.within_since = None
+            self.dwell.reset()
 
     def _stage_velocity(
         self,
@@ -189,16 +190,7 @@ class Autopilot:
         return self._clip(tangent * self.settings.look_ahead + across)[0]
 
     def _clip(self, direction: np.ndarray) -> tuple[np.ndarray, bool]:
-        """The world direction turned back to at most `max_tilt` from the base axis (about
-        the same azimuth), and whether it had to be."""
-        t = self.base_rotation.T @ (direction / np.linalg.norm(direction))
-        lateral = math.hypot(t[1], t[2])
-        if math.atan2(lateral, t[0]) <= self.settings.max_tilt:
-            return self.base_rotation @ t, False
-        tilt = self.settings.max_tilt
-        side = t[1:] / lateral if lateral > 0 else np.array([1.0, 0.0])
-        clipped = np.array([math.cos(tilt), *(math.sin(tilt) * side)])
-        return self.base_rotation @ clipped, True
+        return clip_tilt(direction, self.base_rotation, self.settings.max_tilt)
 
 
 def direction_angles(direction: np.ndarray, base_rotation: np.ndarray) -> np.ndarray:

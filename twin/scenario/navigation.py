@@ -29,18 +29,49 @@ def routes_of(parts: Parts, scenario: Scenario) -> list[Route]:
     return [route_to(part, target) for target in scenario.control.targets]
 
 
+def control_period_of(parts: Parts, scenario: Scenario) -> float:
+    """s between control ticks, as the loop runs them (whole physics steps)."""
+    dt = parts.plant.timestep
+    return 1 / effective_rate(scenario.rates.control_hz, dt, "rates.control_hz")
+
+
+def stage_range() -> tuple[float, float]:
+    """m: the range a navigation controller keeps the stage's set point in."""
+    half = STAGE_STROKE / 2 - STROKE_MARGIN
+    return (-half, half)
+
+
+def autopilot_of(parts: Parts, scenario: Scenario) -> Autopilot:
+    """The scenario's autopilot, as its headless run steers with it."""
+    c = scenario.control
+    assert isinstance(c, Navigation) and scenario.stage is not None
+    return Autopilot(
+        routes_of(parts, scenario),
+        c.autopilot(scenario.contact.force_limit_N, stage_range()),
+        control_period_of(parts, scenario),
+        mount_rotation(scenario.configuration),
+        parts.field_map,
+        parts.limits,
+        scenario.stage.start_mm * 1e-3,
+    )
+
+
 def build_navigation(
-    parts: Parts, scenario: Scenario, recording: Recording | None = None
+    parts: Parts,
+    scenario: Scenario,
+    recording: Recording | None = None,
+    controller: Controller | None = None,
+    keep_samples: int | None = None,
 ) -> SimLoop:
-    """The loop of a navigation scenario, steered by the autopilot or by `recording`."""
+    """The loop of a navigation scenario, steered by the autopilot, by `recording`, or by
+    `controller` (the dm_env task's driver); `keep_samples` as `SimLoop`'s."""
     c = scenario.control
     assert isinstance(c, Navigation) and scenario.stage is not None
     s, f = scenario.sensors, scenario.fusion
     rotation = mount_rotation(scenario.configuration)
     base = mount_position(parts.nominal, scenario.configuration)
-    dt = parts.plant.timestep
-    control_period = 1 / effective_rate(scenario.rates.control_hz, dt, "rates.control_hz")
-    routes = routes_of(parts, scenario)
+    control_period = control_period_of(parts, scenario)
+    routes_of(parts, scenario)  # an unknown target is refused here, whoever steers
     fbg = FbgSensor(
         parts.plant.chain, Fibre.from_design(parts.design), s.fbg_config(scenario.mismatch.seed)
     )
@@ -58,20 +89,10 @@ def build_navigation(
         f.angle_noise(),
         dt=control_period,
     )
-    half = STAGE_STROKE / 2 - STROKE_MARGIN
-    controller: Controller = (
-        ReplayDriver(recording, control_period)
-        if recording
-        else Autopilot(
-            routes,
-            c.autopilot(scenario.contact.force_limit_N, (-half, half)),
-            control_period,
-            rotation,
-            parts.field_map,
-            parts.limits,
-            scenario.stage.start_mm * 1e-3,
+    if controller is None:
+        controller = (
+            ReplayDriver(recording, control_period) if recording else autopilot_of(parts, scenario)
         )
-    )
     windows = [(start, end) for start, end in s.fbg_dropouts_s]
     sensors = (Dropout(fbg, windows) if windows else fbg, stage, *parts.cameras)
     return SimLoop(
@@ -81,5 +102,6 @@ def build_navigation(
         scenario.rates.control_hz,
         sensors,
         stop_on_divergence=f.on_divergence == "stop",
+        keep_samples=keep_samples,
         walls=parts.walls,
     )

@@ -1,0 +1,210 @@
+"""The dm_env task (`twin.envs`): the dm_env contract, a random policy's long run, the
+autopilot reaching its target through the env on the headless run's own trajectory, and
+what the action, observations, reward and episode ends promise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from absl.testing import absltest
+from dm_env import StepType, test_utils
+
+from twin.envs import AutopilotPolicy, NavigationEnv, load
+from twin.errors import TwinError
+from twin.scenario.navigation import build_navigation
+from twin.sensors.camera import TIP_CAMERA
+
+SHORT = {"time_limit_s": 1.0}  # 20 steps at 20 Hz: episodes end within the mixin's sequences
+
+
+class NavigationEnvContract(test_utils.EnvironmentTestMixin, absltest.TestCase):
+    """dm_env's own interface checks, with action sequences long enough to end episodes."""
+
+    def make_object_under_test(self) -> NavigationEnv:
+        return load("heart", "A", **SHORT)
+
+    def make_action_sequence(self):  # type: ignore[no-untyped-def]
+        spec = self.environment.action_spec()
+        rng = np.random.default_rng(0)
+        for _ in range(45):  # two time limits and a bit: LAST, then FIRST, twice
+            yield rng.uniform(spec.minimum, spec.maximum)
+
+
+@pytest.fixture(scope="module")
+def heart_a() -> NavigationEnv:
+    return load("heart", "A")
+
+
+def test_a_random_policy_runs_1000_steps_over_several_episodes() -> None:
+    env = load("heart", "A", time_limit_s=5.0, seed=3)
+    spec, observation_spec = env.action_spec(), env.observation_spec()
+    rng = np.random.default_rng(1)
+    timestep = env.reset()
+    ends = []
+    for _ in range(1000):
+        timestep = env.step(rng.uniform(spec.minimum, spec.maximum))
+        for name, value in timestep.observation.items():
+            observation_spec[name].validate(value)
+            assert np.isfinite(value).all(), name
+        if timestep.step_type is not StepType.FIRST:
+            assert np.isfinite(timestep.reward)
+        if timestep.last():
+            ends.append((env.physics.time(), timestep.discount, env.physics.failure))
+    # 5 s episodes of 100 steps, each LAST followed by a FIRST (the reset) step
+    assert len(ends) >= 9
+    assert all(discount == 1.0 and not failure for _, discount, failure in ends)
+    assert all(t == pytest.approx(5.0) for t, _, _ in ends)
+
+
+def test_the_autopilot_reaches_its_target_through_the_env_as_it_does_headless(
+    heart_a: NavigationEnv,
+) -> None:
+    env = heart_a
+    policy = AutopilotPolicy(env.physics)
+    timestep = env.reset()
+    tips = [env.physics.decision.truth.tip_position]
+    total = 0.0
+    while not timestep.last():
+        timestep = env.step(policy(timestep))
+        tips.append(env.physics.decision.truth.tip_position)
+        total += timestep.reward
+    # success, not the time limit: discount 0, the bonus paid, the true tip at the target
+    assert timestep.discount == 0.0 and not env.physics.failure
+    assert env.physics.time() < 17.0
+    route = env.task.route
+    assert np.linalg.norm(tips[-1] - route.end) < 2e-3
+    assert total == pytest.approx(
+        route.progress(tips[-1]) - route.progress(tips[0]) + env.options.success_bonus, abs=0.05
+    )
+    # the headless run of the same scenario, its autopilot inside the loop: the same path
+    physics = env.physics
+    headless = build_navigation(physics.parts, physics.scenario)
+    headless.run(len(tips) * headless.control_period)
+    path = np.array([s.truth.tip_position for s in headless.samples])
+    np.testing.assert_allclose(np.array(tips), path, rtol=0, atol=1e-9)
+
+
+def test_the_action_acts_at_the_tick_the_observation_came_from(heart_a: NavigationEnv) -> None:
+    env = heart_a
+    env.reset()
+    dt = env.control_timestep()
+    rate, field, speed = np.radians(20.0), 40e-3, 4e-3
+    timestep = None
+    for _ in range(round(1.5 / dt)):  # past the field's 1 s ramp
+        timestep = env.step(np.array([rate, 0.0, field, speed]))
+    assert timestep is not None
+    steps = round(1.5 / dt)
+    obs = timestep.observation
+    # the rates integrated once per step, the field at its magnitude after the ramp
+    np.testing.assert_allclose(obs["field_angles"], [rate * dt * steps, 0.0], atol=1e-12)
+    assert np.linalg.norm(obs["field"]) == pytest.approx(field, rel=1e-9)
+    # the stage moves at the commanded speed; the encoder trails the set point by < 1 period
+    set_point = env.physics.driver.actuation.stage_set
+    assert set_point == pytest.approx(-45e-3 + speed * dt * steps, abs=1e-9)
+    assert 0 <= set_point - obs["stage_position"][0] < speed * dt * 2
+    # the observation is the estimate the loop's controller is handed at this tick
+    seen = env.physics.decision.seen
+    np.testing.assert_array_equal(obs["tip_position"], seen.tip_position)
+    assert seen.time == pytest.approx(env.physics.time())
+
+
+def test_out_of_bounds_actions_saturate_and_malformed_ones_are_refused(
+    heart_a: NavigationEnv,
+) -> None:
+    env = heart_a
+    env.reset()
+    env.step(np.array([10.0, -10.0, 1.0, 1.0]))  # far past every bound
+    steering = env.physics.driver.steering
+    spec = env.action_spec()
+    np.testing.assert_allclose(steering.field_rate, [spec.maximum[0], spec.minimum[1]])
+    assert (steering.field, steering.stage_velocity) == (spec.maximum[2], spec.maximum[3])
+    with pytest.raises(ValueError, match="4 finite numbers"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="4 finite numbers"):
+        env.step(np.zeros(3))
+
+
+def test_the_wall_force_above_its_limit_costs_reward() -> None:
+    # no field to lift the sagging tube into the entry: the stage drives its tip into the
+    # phantom's face, past the 0.5 N limit
+    env = load("heart", "A", force_penalty_per_N_s=10.0, time_limit_s=8.0)
+    route = env.task.route
+    timestep = env.reset()
+    progress = route.progress(env.physics.decision.truth.tip_position)
+    penalised = 0
+    while not timestep.last():
+        timestep = env.step(np.array([0.0, 0.0, 0.0, 10e-3]))
+        truth = env.physics.decision.truth
+        now = route.progress(truth.tip_position)
+        cost = 10.0 * max(0.0, truth.wall_force - 0.5) * env.control_timestep()
+        assert timestep.reward == pytest.approx(now - progress - cost, abs=1e-12)
+        penalised += cost > 0
+        progress = now
+    assert penalised > 10
+
+
+def test_a_health_failure_ends_the_episode_and_the_next_one_starts_clean(
+    heart_a: NavigationEnv,
+) -> None:
+    env = heart_a
+    env.reset()
+    env.step(np.zeros(4))
+    env.physics.loop.plant.data.qvel[:] = np.nan  # the plant blows up
+    timestep = env.step(np.zeros(4))
+    assert timestep.last() and timestep.discount == 0.0
+    assert "badqvel" in env.physics.failure  # MuJoCo caught it (and reset its state)
+    timestep = env.step(np.zeros(4))  # the env resets
+    assert timestep.first() and not env.physics.failure
+    assert all(np.isfinite(v).all() for v in timestep.observation.values())
+    assert env.physics.time() == 0.0
+
+
+def test_image_observations_are_the_tip_cameras_frames() -> None:
+    env = load("heart", "A", images=True, image_px=32, time_limit_s=3.0)
+    try:
+        spec = env.observation_spec()["image"]
+        assert (spec.shape, spec.dtype) == ((32, 32, 3), np.uint8)
+        policy = AutopilotPolicy(env.physics)
+        timestep = env.reset()
+        first = timestep.observation["image"]
+        for _ in range(30):  # the field lifts the tip to face the phantom's entry
+            timestep = env.step(policy(timestep))
+        image = timestep.observation["image"]
+        spec.validate(image)
+        # this tick's frame (the camera runs at the control rate), of a lit scene
+        frame = env.physics.decision.seen.readings.latest(TIP_CAMERA)
+        assert frame is not None and frame.time == pytest.approx(env.physics.time())
+        np.testing.assert_array_equal(image, frame.image)
+        assert image.std() > 10
+        assert np.abs(image.astype(int) - first).mean() > 10
+    finally:
+        env.close()
+
+
+def test_the_vertical_placement_hangs_the_tube_into_the_phantom() -> None:
+    env = load("artery", "internal_end", placement="vertical")
+    obs = env.reset().observation
+    assert obs["tip_direction"][2] < -0.9  # the tube hangs down, along -z
+    assert 0.0 <= obs["progress"][0] < 0.3 and obs["distance"][0] > 0.03
+
+
+@pytest.mark.parametrize(
+    ("phantom", "target", "options", "names"),
+    [
+        ("liver", "A", {}, "liver"),
+        ("heart", "Z", {}, "'Z'"),
+        ("heart", "A", {"control_hz": 0.0}, "control_hz"),
+        ("heart", "A", {"images": "yes"}, "images"),
+        ("heart", "A", {"speed": 3.0}, "speed"),
+        ("heart", "A", {"control_hz": 500.0}, "control_hz"),  # above the physics rate
+        ("heart", "A", {"placement": "sideways"}, "placement"),
+        ("heart", "A", {"time_limit_s": 0.01}, "time_limit_s"),
+    ],
+)
+def test_bad_input_is_refused_in_one_line(
+    phantom: str, target: str, options: dict[str, object], names: str
+) -> None:
+    with pytest.raises(TwinError) as error:
+        load(phantom, target, **options)
+    message = str(error.value)
+    assert names in message and "\n" not in message

@@ -1,0 +1,77 @@
+"""`load`: from a phantom, a target and options to a ready dm_env environment."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from dm_control.rl import control
+
+from twin.envs.options import Options, navigation_scenario, parse_options
+from twin.envs.physics import ActionDriver, LoopPhysics
+from twin.envs.task import NavigationTask
+from twin.loop import SimLoop
+from twin.model.mjcf import mount_rotation
+from twin.navigation.steering import Actuation, Steering
+from twin.scenario.navigation import build_navigation, control_period_of, routes_of, stage_range
+from twin.scenario.parts import Parts, build_parts
+from twin.scenario.schema import Scenario
+
+HOLD = Steering(np.zeros(2), 0.0, 0.0)  # before the first action: no field, the stage still
+
+
+class NavigationEnv(control.Environment):
+    """dm_control's environment with typed access to the twin's physics and task, and a
+    `close` that frees the tip camera's GL context."""
+
+    def __init__(self, physics: LoopPhysics, task: NavigationTask, options: Options) -> None:
+        super().__init__(
+            physics,
+            task,
+            time_limit=options.time_limit_s,
+            control_timestep=physics.loop.control_period,
+        )
+        self.options = options
+
+    @property
+    def physics(self) -> LoopPhysics:
+        return self._physics
+
+    @property
+    def task(self) -> NavigationTask:
+        return self._task
+
+    def close(self) -> None:
+        for camera in self.physics.parts.cameras:
+            close = getattr(camera, "close", None)
+            if close is not None:
+                close()
+
+
+def load(phantom: str, target: str, **options: Any) -> NavigationEnv:
+    """The task of steering to `target` of `phantom` (a shipped phantom's name or a phantom
+    folder); bad input (an unknown phantom, target or option) raises `TwinError`, one line."""
+    o = parse_options(options)
+    scenario = navigation_scenario(phantom, target, o)
+    parts = build_parts(scenario)
+    (route,) = routes_of(parts, scenario)
+    driver = ActionDriver(_actuation(parts, scenario, o), HOLD)
+    # one sample kept: the env observes the loop's decisions, not its record
+    loop: SimLoop = build_navigation(parts, scenario, controller=driver, keep_samples=1)
+    return NavigationEnv(LoopPhysics(loop, driver, parts, scenario), NavigationTask(route, o), o)
+
+
+def _actuation(parts: Parts, scenario: Scenario, o: Options) -> Actuation:
+    dt = control_period_of(parts, scenario)
+    assert scenario.stage is not None
+    return Actuation(
+        dt,
+        mount_rotation(scenario.configuration),
+        parts.field_map,
+        parts.limits,
+        o.max_tilt,
+        stage_range(),
+        scenario.stage.start_mm * 1e-3,
+        # the set point may lead the encoder by two periods at full speed, as the autopilot's
+        stage_lead=2 * o.max_stage_speed * dt,
+    )

@@ -1,0 +1,154 @@
+"""What `twin.envs.load` accepts, validated as strictly as a scenario file, and the navigation
+scenario it builds from them: the env runs the same scenario a headless run would.
+
+Units are in the option names, as in scenario files (mm, mT, deg, s, Hz); `Options` turns
+them into SI beside the names.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from twin.errors import TwinError, validation_message
+from twin.model.mjcf import ModelOptions
+from twin.scenario.schema import STAGE_HALF_STROKE_MM, Scenario
+
+WHERE = "twin.envs.load"
+
+# In a lumen the walls bend the tube as the model does not know, so the fibre is trusted
+# more than in free space: the shipped navigation scenarios' [fusion], which the autopilot
+# reaches every target with.
+LUMEN_FUSION = {
+    "position_fbg_mm": 0.5,
+    "position_model_disturbance_mm": 2.0,
+    "angle_fbg_deg": 1.0,
+    "angle_model_disturbance_deg": 2.0,
+}
+# The autopilot's field in the shipped scenarios: lying horizontal the tube sags ~34 mm
+# under its weight and 30 mT cannot lift it into the entry.
+AUTOPILOT_FIELD_MT = {"horizontal": 50.0, "vertical": 30.0}
+
+
+class Options(BaseModel):
+    """`twin.envs.load`'s keyword options (defaults: the shipped navigation scenarios')."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+    # "horizontal": the paper's feasibility rig (combined tube, 2 magnets, horizontal in
+    # PaCMag) with the phantom at its horizontal placement; "vertical": the tube hanging into
+    # the phantom at its vertical placement (Fig. 9 a)
+    placement: Literal["horizontal", "vertical"] = "horizontal"
+    fidelity: Literal["planar", "spherical"] = "planar"
+    control_hz: Annotated[float, Field(gt=0, le=1000)] = 20.0
+    time_limit_s: Annotated[float, Field(gt=0, le=3600)] = 30.0
+    images: bool = False  # the tip camera's frame as the `image` observation
+    image_px: Annotated[int, Field(ge=16, le=480, multiple_of=2)] = 64  # square frame
+    seed: Annotated[int, Field(ge=0, lt=2**32)] = 0  # the sensors' noise streams
+    stage_start_mm: Annotated[
+        float, Field(ge=-STAGE_HALF_STROKE_MM, le=STAGE_HALF_STROKE_MM)
+    ] = -45.0
+    # the action's bounds: the rig's
+    max_field_mT: Annotated[float, Field(gt=0, le=200)] = 80.0
+    max_steer_rate_deg_per_s: Annotated[float, Field(gt=0, le=360)] = 60.0
+    max_stage_speed_mm_per_s: Annotated[float, Field(gt=0, le=100)] = 10.0
+    max_tilt_deg: Annotated[float, Field(gt=0, le=85)] = 75.0
+    # success: the truth's tip within reached_mm of the target for reached_hold_s
+    reached_mm: Annotated[float, Field(gt=0, le=20)] = 2.0
+    reached_hold_s: Annotated[float, Field(ge=0, le=60)] = 0.5
+    force_limit_N: Annotated[float, Field(gt=0, le=100)] = 0.5
+    # reward = progress_reward · Δ(progress along the route, 0..1)
+    #        − force_penalty_per_N_s · max(0, F − force_limit) · dt  + success_bonus once
+    progress_reward: Annotated[float, Field(ge=0, le=1e6)] = 1.0
+    force_penalty_per_N_s: Annotated[float, Field(ge=0, le=1e6)] = 0.2
+    success_bonus: Annotated[float, Field(ge=0, le=1e6)] = 1.0
+    # the autopilot policy's field (`AutopilotPolicy`); default: the shipped scenarios'
+    autopilot_field_mT: Annotated[float, Field(gt=0, le=200)] | None = None
+
+    @model_validator(mode="after")
+    def _rates_fit(self) -> Options:
+        physics_hz = 1 / ModelOptions().timestep
+        if self.control_hz > physics_hz:
+            raise ValueError(
+                f"control_hz = {self.control_hz:g} Hz is above the physics rate "
+                f"({physics_hz:g} Hz) — choose a lower rate"
+            )
+        if self.time_limit_s * self.control_hz < 1:
+            raise ValueError(
+                f"time_limit_s ({self.time_limit_s:g}) is shorter than one control period "
+                f"(1 / control_hz = {1 / self.control_hz:g} s)"
+            )
+        return self
+
+    @property
+    def max_field(self) -> float:
+        return self.max_field_mT * 1e-3
+
+    @property
+    def max_steer_rate(self) -> float:
+        return math.radians(self.max_steer_rate_deg_per_s)
+
+    @property
+    def max_stage_speed(self) -> float:
+        return self.max_stage_speed_mm_per_s * 1e-3
+
+    @property
+    def max_tilt(self) -> float:
+        return math.radians(self.max_tilt_deg)
+
+
+def parse_options(options: dict[str, Any]) -> Options:
+    try:
+        return Options.model_validate(options)
+    except ValidationError as error:
+        raise TwinError(validation_message(error, WHERE)) from None
+
+
+def navigation_scenario(phantom: str, target: str, options: Options) -> Scenario:
+    """The navigation scenario of one target: the phantom (a shipped one by name, or a
+    phantom folder by path) at the rig's placement, the stage, the fibre and load cell, and
+    the tip camera when images are on."""
+    source = {"path": phantom} if Path(phantom).is_dir() else {"name": phantom}
+    rig: dict[str, Any] = (
+        {"rig": "feasibility"}
+        if options.placement == "horizontal"
+        else {"manipulator": "combined", "magnets": 2, "configuration": "vertical"}
+    )
+    data: dict[str, Any] = {
+        **rig,
+        "name": "env",
+        "description": f"dm_env task: {phantom} to {target}",
+        "fidelity": options.fidelity,
+        "duration_s": options.time_limit_s,
+        "rates": {"control_hz": options.control_hz},
+        "mismatch": {"seed": options.seed},
+        "control": {
+            "kind": "navigation",
+            "targets": [target],
+            "field_mT": options.autopilot_field_mT or AUTOPILOT_FIELD_MT[options.placement],
+            "reached_mm": options.reached_mm,
+            "reached_hold_s": options.reached_hold_s,
+        },
+        "stage": {
+            "start_mm": options.stage_start_mm,
+            "max_speed_mm_per_s": options.max_stage_speed_mm_per_s,
+        },
+        "phantom": [{**source, "placement": options.placement}],
+        "contact": {"force_limit_N": options.force_limit_N},
+        "fusion": LUMEN_FUSION,
+    }
+    if options.images:
+        px = options.image_px
+        data["tip_camera"] = {
+            "width": px,
+            "height": px,
+            "rate_hz": options.control_hz,
+            "video": False,
+        }
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        raise TwinError(validation_message(error, WHERE)) from None
