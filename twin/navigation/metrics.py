@@ -11,6 +11,7 @@ import numpy as np
 
 from twin.loop import Health, Sample
 from twin.navigation.route import Route, route_to
+from twin.navigation.steering import Dwell
 from twin.scenario.schema import Navigation, Scenario
 
 MM = 1e3
@@ -24,18 +25,12 @@ def scenario_routes(scenario: Scenario) -> list[Route]:
 
 
 def reached_at(times: np.ndarray, distance: np.ndarray, radius: float, hold: float) -> float | None:
-    """When the tip first completed `hold` seconds within `radius` of a target (None: never).
-    Ticks are the control ticks; a hold of 0 is one tick within."""
-    within = distance <= radius
-    start: float | None = None
-    for t, inside in zip(times, within, strict=True):
-        if not inside:
-            start = None
-            continue
-        start = t if start is None else start
-        if t - start >= hold - 1e-9:
-            return float(t)
-    return None
+    """When the tip first completed `hold` seconds within `radius` of a target (None: never),
+    counted on the control ticks as the autopilot and the dm_env task count it (`Dwell`)."""
+    dwell = Dwell(radius, hold)
+    return next(
+        (float(t) for t, d in zip(times, distance, strict=True) if dwell.update(t, d)), None
+    )
 
 
 def navigation_metrics(
