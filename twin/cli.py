@@ -93,11 +93,26 @@ def view(
     host: Annotated[
         str, typer.Option(help="Address to bind; 0.0.0.0 makes it reachable from the network.")
     ] = "127.0.0.1",
+    phantom: Annotated[
+        str | None,
+        typer.Option(help="Rehearse navigating a phantom (a shipped one's name or a folder)."),
+    ] = None,
+    placement: Annotated[
+        str | None, typer.Option(help="With --phantom: where it lies (default: horizontal).")
+    ] = None,
+    target: Annotated[
+        str | None, typer.Option(help="With --phantom: the target steered for first.")
+    ] = None,
 ) -> None:
-    """Serve the interactive browser viewer: the same sim loop, steered live (Ctrl-C stops)."""
-    from twin.viewer.app import serve
+    """Serve the interactive browser viewer: the same sim loop, steered live (Ctrl-C stops).
+    A navigation scenario or --phantom is a rehearsal: steer by hand or hand to the autopilot."""
+    from twin.viewer.app import Start, serve
 
-    serve(scenario, host, port)
+    if phantom is not None and scenario is not None:
+        raise TwinError("give a scenario file or --phantom, not both")
+    if phantom is None and (placement is not None or target is not None):
+        raise TwinError("--placement and --target choose within --phantom — add --phantom NAME")
+    serve(Start(scenario, phantom, placement, target), host, port)
 
 
 def main() -> None:

@@ -61,19 +61,8 @@ class Recording:
         control_period: float,
         samples: Sequence[Sample],
     ) -> Recording:
-        rows = np.array(
-            [
-                [
-                    s.truth.time,
-                    *s.command.currents,
-                    *s.command.field,
-                    float(s.command.saturated),
-                    math.nan if s.command.stage_target is None else s.command.stage_target,
-                ]
-                for s in samples
-            ],
-            dtype=float,
-        ).reshape(-1, ROW)
+        rows = np.array([command_row(s.truth.time, s.command) for s in samples], dtype=float)
+        rows = rows.reshape(-1, ROW)
         return cls(scenario_toml, fingerprint(scenario), control_period, rows)
 
     def scenario(self, where: Path) -> Scenario:
@@ -114,6 +103,33 @@ class Recording:
     @property
     def duration(self) -> float:
         return float(self.rows[-1, 0] + self.control_period) if len(self.rows) else 0.0
+
+
+def command_row(time: float, command: Command) -> list[float]:
+    """One tick's row: t, currents, field, saturated, stage target (nan: none)."""
+    stage = math.nan if command.stage_target is None else command.stage_target
+    return [time, *command.currents, *command.field, float(command.saturated), stage]
+
+
+class Recorder:
+    """Every tick's command from t = 0, as a loop's `on_sample` observer: for a run that keeps
+    only a window of its samples (the viewer's), 9 numbers a tick instead of the sample."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._rows: list[list[float]] = []
+
+    def __call__(self, sample: Sample) -> None:
+        self._rows.append(command_row(sample.truth.time, sample.command))
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def recording(self, scenario: Scenario, scenario_toml: str, control_period: float) -> Recording:
+        rows = np.array(self._rows, dtype=float).reshape(-1, ROW)
+        return Recording(scenario_toml, fingerprint(scenario), control_period, rows)
 
 
 def load_recording(path: Path) -> Recording:

@@ -91,13 +91,19 @@ def route_to(part: PhantomPart, target: str) -> Route:
         known = ", ".join(sorted(phantom.targets)) or "none"
         raise TwinError(f"phantom '{phantom.name}' has no target '{target}' (it has: {known})")
     goal = phantom.targets[target]
+    clearance = _clearance_at(phantom.centreline, phantom.radius, goal)
+    if clearance < 0:
+        raise TwinError(
+            f"phantom '{phantom.name}': target '{target}' lies {-1e3 * clearance:.1f} mm outside "
+            "its lumen — move it inside (phantom.toml [targets_mm])"
+        )
     centreline = phantom.centreline
     path = _shortest_path(centreline, phantom.branch, phantom.entry_position, goal)
     points = centreline[path]
     radius = phantom.radius[path]
     if np.linalg.norm(goal - points[-1]) > MIN_STEP:
         points = np.vstack([points, goal])
-        radius = np.append(radius, _clearance_at(phantom.centreline, phantom.radius, goal))
+        radius = np.append(radius, clearance)
     entry_axis = phantom.entry_rotation[:, 0]
     start = phantom.entry_position - APPROACH * entry_axis
     points = np.vstack([start, points])

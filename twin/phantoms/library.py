@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from twin import atomic
+from twin import atomic, tomltext
 from twin.errors import TwinError
 from twin.model.mjcf import Configuration
 from twin.paths import ASSETS
@@ -84,37 +84,6 @@ def _mm(v) -> list:
     return np.round(np.asarray(v, dtype=float) / mm, 6).tolist()
 
 
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(float(value)) if isinstance(value, float) else str(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
-    raise TypeError(f"cannot write {value!r} to TOML")
-
-
-def _toml(tables: dict) -> str:
-    """A small TOML writer for flat tables of scalars and lists (tomllib only reads)."""
-    lines = []
-    for key, value in tables.items():
-        if not isinstance(value, dict):
-            lines.append(f"{key} = {_toml_value(value)}")
-    for key, value in tables.items():
-        if isinstance(value, dict):
-            scalars = {k: v for k, v in value.items() if not isinstance(v, dict)}
-            lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
-            for sub, subvalue in value.items():
-                if isinstance(subvalue, dict):
-                    lines += ["", f"[{key}.{sub}]"]
-                    lines += [f"{k} = {_toml_value(v)}" for k, v in subvalue.items()]
-    return "\n".join(lines) + "\n"
-
-
 def write_phantom(
     folder: Path,
     *,
@@ -161,7 +130,7 @@ def write_phantom(
     for p in meta["placements"].values():
         p["rotation"] = np.ravel(p["rotation"]).tolist()
     with atomic.directory(Path(folder)) as tmp:
-        (tmp / "phantom.toml").write_text(_toml(meta))
+        (tmp / "phantom.toml").write_text(tomltext.document(meta))
         scaled_mesh = mesh.copy()
         scaled_mesh.apply_scale(1 / mm)
         scaled_mesh.export(tmp / "visual.stl")

@@ -15,7 +15,7 @@ import numpy as np
 from twin.estimator.angles import tip_angles
 from twin.loop import Estimate, Health, Sample
 from twin.model.mjcf import mount_rotation
-from twin.scenario.schema import Scenario
+from twin.scenario.schema import ClosedLoop, Scenario
 from twin.sensors.vision import VISION
 
 MM = 1e3
@@ -103,7 +103,10 @@ def compute_metrics(
     else:
         tip, shape = errors(kept, scenario)
     summary = health.as_dict()
-    extra = closed_loop_metrics(kept, scenario) if kept and kept[0].command.target else {}
+    # tracking a planned path (the autopilot's commands carry their targets too, but it
+    # follows a route to them: its metrics are navigation's)
+    tracking = bool(kept) and isinstance(scenario.control, ClosedLoop)
+    extra = closed_loop_metrics(kept, scenario) if tracking else {}
     if health.walls.representation:
         extra["wall_contact"] = wall_contact_metrics(samples, health)
     return extra | {

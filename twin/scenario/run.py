@@ -63,6 +63,10 @@ def prepare(path: Path, replay: bool = False) -> Prepared:
         if named is not None:
             recording = load_recording(path.parent / named)
             recording.check_recorded_with(scenario, path.parent / named)
+    if recording is not None:  # a rehearsal stopped early replays as long as it was recorded
+        scenario = scenario.model_copy(
+            update={"duration_s": min(scenario.duration_s, recording.duration)}
+        )
     try:
         return Prepared(path, scenario, build_loop(scenario, recording))
     except TwinError as error:  # what only the built parts can check: name the file too

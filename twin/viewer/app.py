@@ -9,7 +9,9 @@ Threads and what they own:
 - the GUI thread refreshes the panel's plots and status from the latest snapshot twice a
   second;
 - viser's own threads serve the page and websockets and run the GUI callbacks, which queue
-  commands (or swap the manual controller's wanted field, one atomic reference).
+  commands (or swap the manual controller's wanted field, one atomic reference, or change a
+  rehearsal's steering under its lock). A rehearsal's `on_sample` (its targets and its
+  record of every command) runs on the sim thread inside the ticks.
 A scenario's tip camera renders inside the loop's tick, on the sim thread; the loop hands each
 frame to a latest-frame slot (`SimLoop.watch`), which puts it in the panel there and then (on
 a FRAME_HZ grid); a snapshot takes the newest with the camera's pose, and its drawing poses
@@ -48,6 +50,7 @@ from twin.errors import TwinError
 from twin.field import load_coils
 from twin.loop import Command, Estimate, Sample
 from twin.model.mjcf import mount_position
+from twin.navigation.replay import Recording
 from twin.plant import PlantState
 from twin.scenario.metrics import compute_metrics
 from twin.scenario.schema import Scenario, load_scenario
@@ -64,6 +67,7 @@ from twin.viewer.camera import (
 )
 from twin.viewer.controls import Controls
 from twin.viewer.model import BodyPoses
+from twin.viewer.rehearsal import RehearsalRun, RehearsalView, phantom_scenario
 from twin.viewer.scene import TRACE_POINTS, Overlays, Scene
 from twin.viewer.session import (
     FREE_CONFIGURATION,
@@ -108,6 +112,7 @@ class Snapshot:
     metrics: dict[str, Any] | None  # once a scenario has run to its end
     stopped: str  # why the loop stopped early (the plant blew up, the estimator diverged)
     camera: CameraView | None = None  # the tip camera's newest frame and pose, if it has one
+    rehearsal: RehearsalView | None = None  # a navigation scenario's steering and targets
 
     @property
     def time(self) -> float:
@@ -234,6 +239,39 @@ class Viewer:
         if self._session.manual is not None:
             self._session.manual.wanted = field
 
+    # A rehearsal (a navigation scenario): the steering itself is changed under its own lock
+    # (`session.rehearsal.controller.steer`, `nudge`); switching who steers and which target
+    # runs between ticks, as the other commands do.
+
+    def hand_over(self) -> None:
+        """To the autopilot, from the steering as it is."""
+        self._call(lambda: self._rehearse(lambda r: r.controller.hand_over()))
+
+    def take_back(self) -> None:
+        """From the autopilot: manual steering from its last field and stage."""
+        self._call(lambda: self._rehearse(lambda r: r.controller.take_back()))
+
+    def aim_at(self, index: int) -> None:
+        """Steer for target `index` (by hand: show it as the one steered for)."""
+        self._call(lambda: self._rehearse(lambda r: r.controller.aim_at(index)))
+
+    def save_recording(self, path: Path) -> int:
+        """Write the rehearsal's every tick so far to `path`; the ticks written. The record is
+        taken on the sim thread between chunks (a whole tick's), written here."""
+        taken: list[Recording] = []
+        self._call(lambda: self._rehearse(lambda r: taken.append(r.recording())))
+        if not taken:
+            raise TwinError("this session is no rehearsal — load a navigation scenario")
+        if not len(taken[0].rows):
+            raise TwinError("nothing to record yet — run the rehearsal first")
+        taken[0].save(path)
+        return len(taken[0].rows)
+
+    def _rehearse(self, change: Callable[[RehearsalRun], None]) -> None:
+        if self._session.rehearsal is not None:
+            change(self._session.rehearsal)
+            self._publish()
+
     def _call(self, command: Callable[[], None]) -> None:
         done: Future[None] = Future()
         self._commands.put((command, done))
@@ -296,7 +334,7 @@ class Viewer:
         if s.manual is None:  # a scenario stops at its end
             duration = min(duration, s.scenario.duration_s - loop.time)
         start, sim_start, cpu_start = time.perf_counter(), loop.time, time.thread_time()
-        ok = loop.run(max(duration, loop.plant.timestep))
+        ok = loop.run(max(duration, loop.plant.timestep), on_sample=s.on_sample)
         self.physics_s += time.thread_time() - cpu_start
         self._rate = (loop.time - sim_start) / max(time.perf_counter() - start, 1e-9)
         if not ok:
@@ -358,6 +396,8 @@ class Viewer:
 
     def _reset(self) -> None:
         self._session.loop.reset()
+        if self._session.rehearsal is not None:
+            self._session.rehearsal.reset()
         if self._frames is not None:
             self._frames.frame = None  # a frame from later than the reset
         self._metrics = None
@@ -436,6 +476,7 @@ class Viewer:
             metrics=self._metrics,
             stopped=loop.health.stopped,
             camera=self._camera_now(),
+            rehearsal=None if self._session.rehearsal is None else self._session.rehearsal.view(),
         )
 
     def _camera_now(self) -> CameraView | None:
@@ -556,15 +597,34 @@ def check_address(host: str, port: int) -> None:
         ) from None
 
 
-def serve(scenario_file: Path | None, host: str, port: int) -> None:
+@dataclass(frozen=True)
+class Start:
+    """What `twin view` opens: a scenario file, a phantom's rehearsal, or free steering."""
+
+    scenario_file: Path | None = None
+    phantom: str | None = None
+    placement: str | None = None
+    target: str | None = None
+
+    def session(self) -> Session:
+        """Built before the server starts: bad input is one line and nothing served."""
+        if self.phantom is not None:
+            return from_scenario(phantom_scenario(self.phantom, self.placement, self.target))
+        if self.scenario_file is None:
+            return free_steering(FREE_MANIPULATOR, FREE_CONFIGURATION)
+        scenario = load_scenario(self.scenario_file)
+        try:
+            source = self.scenario_file.read_text()
+        except (OSError, UnicodeDecodeError):  # load_scenario read it just now
+            source = None
+        return from_scenario(scenario, source)
+
+
+def serve(start: Start, host: str, port: int) -> None:
     """`twin view`: free steering, or the given scenario playing; serve until Ctrl-C."""
     check_address(host, port)
     scenarios = shipped_scenarios()
-    if scenario_file is None:
-        session = free_steering(FREE_MANIPULATOR, FREE_CONFIGURATION)
-    else:
-        scenario = load_scenario(scenario_file)
-        session = from_scenario(scenario)
+    session = start.session()
     viewer = Viewer(session, scenarios, host=host, port=port)
     try:  # from the moment it serves: a Ctrl-C after the URL is printed ends it cleanly
         typer.echo(f"twin view: open {viewer.url}")

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
 import viser.transforms as vtf
-from viser import uplot
 
 from twin.model.assets import SHIPPED_DESIGNS
 from twin.model.mjcf import Configuration, mount_rotation
@@ -29,6 +28,7 @@ from twin.sensors.camera import TIP_CAMERA
 from twin.viewer import geometry as g
 from twin.viewer.affinity import threads_on_every_cpu
 from twin.viewer.camera import tip_camera
+from twin.viewer.rehearsal_panel import RehearsalPanel
 from twin.viewer.session import (
     FREE_FIELD_MT,
     FREE_STEERING,
@@ -36,6 +36,7 @@ from twin.viewer.session import (
     free_steering,
     from_scenario,
 )
+from twin.viewer.widgets import plot, set_value
 
 if TYPE_CHECKING:
     from twin.viewer.app import Snapshot, Viewer
@@ -46,12 +47,10 @@ CONFIGURATION_LABELS: dict[str, Configuration] = {
     "horizontal": "horizontal",
     "horizontal 45°": "horizontal45",
 }
-T = TypeVar("T")
 MAX_FIELD_MT = 55.0  # one pair's most at the centre (paper III-B)
 PLOT_SAMPLES = 300
 HANDLE_POSITION = (0.05, 0.035, -0.03)  # low and right in the first view, clear of the tube
 HANDLE_SCALE = 0.03
-AXIS_COLOURS = ("#d9534f", "#3c9d3c", "#3b6fd8")
 TIP_CAMERA_SIZE = (120, 160)  # the placeholder's, until a tip camera's first frame
 NO_TIP_CAMERA = (
     "no tip camera in this session: a scenario with [tip_camera] shows its live image here"
@@ -117,7 +116,10 @@ class Controls:
             )
             self.sample = gui.add_slider("recorded sample", min=0, max=1, step=1, initial_value=0)
             self.colliders = gui.add_checkbox("show colliders", initial_value=False)
-        with gui.add_folder("Field at the tip"):
+        # A navigation scenario's (hidden otherwise), high in the panel: it is what a person
+        # rehearsing works with.
+        self.rehearsal = RehearsalPanel(viewer, self)
+        with gui.add_folder("Field at the tip") as self.field_folder:
             self.tilt = gui.add_slider(
                 "tilt off base axis (deg)", min=0.0, max=180.0, step=0.5, initial_value=0.0
             )
@@ -134,11 +136,11 @@ class Controls:
         with gui.add_folder("Metrics"):
             self.metrics = gui.add_markdown(NO_METRICS)
         with gui.add_folder("Plots"):
-            self.tip_plot = _plot(gui, "tip position (mm)", ("x", "y", "z"))
-            self.error_plot = _plot(
+            self.tip_plot = plot(gui, "tip position (mm)", ("x", "y", "z"))
+            self.error_plot = plot(
                 gui, "plant − model error (mm)", ("tip x", "tip y", "tip z", "shape Δd")
             )
-            self.current_plot = _plot(gui, "coil currents (A)", ("I1", "I2", "I3"))
+            self.current_plot = plot(gui, "coil currents (A)", ("I1", "I2", "I3"))
         with gui.add_folder("Tip camera"):
             # Replaced with each new frame by the sim thread's drawing (`Viewer._show_frame`).
             self.tip_camera = gui.add_image(
@@ -160,6 +162,11 @@ class Controls:
             color=(40, 200, 230),
         )
         self._connect()
+
+    def add_scenario(self, scenario: Scenario) -> None:
+        """A scenario made here (a phantom's rehearsal) joins the scenario list."""
+        self.scenarios[scenario.name] = scenario
+        self.scenario.options = (FREE_STEERING, *self.scenarios)
 
     def wanted_field(self, configuration: Configuration) -> np.ndarray:
         """The field (T) the sliders ask for in the given configuration's base frame."""
@@ -258,6 +265,8 @@ class Controls:
 
     def refresh(self, snap: Snapshot) -> None:
         """Status, metrics, scrubber and plots from one snapshot (the GUI thread, at GUI_HZ)."""
+        self.rehearsal.refresh(snap)
+        self.field_folder.visible = snap.rehearsal is None  # a rehearsal steers in its own
         free = snap.session.manual is not None
         for slider in (self.tilt, self.azimuth, self.magnitude):
             slider.disabled = not free
@@ -336,32 +345,9 @@ def metrics_text(metrics: dict[str, Any]) -> str:
     return "\n\n".join(lines)
 
 
-def set_value(handle: viser.GuiInputHandle[T], value: T) -> None:
-    """`handle.value = value`. viser's setter works, but mypy cannot see it: viser defines a
-    method between the property's getter and its `@value.setter`, so the setter is lost."""
-    handle.value = value  # type: ignore[misc]
-
-
 def _speed_label(speed: float | None) -> str:
     return next(k for k, v in SPEEDS.items() if v == speed)
 
 
 def _label(configuration: Configuration) -> str:
     return next(k for k, v in CONFIGURATION_LABELS.items() if v == configuration)
-
-
-def _plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUplotHandle:
-    colours = (*AXIS_COLOURS, "#888888")
-    return gui.add_uplot(
-        data=tuple(np.zeros(2) for _ in range(len(names) + 1)),
-        series=(
-            uplot.Series(label="t (s)"),
-            *(
-                uplot.Series(label=n, stroke=c, width=1.5)
-                for n, c in zip(names, colours, strict=False)
-            ),
-        ),
-        title=title,
-        scales={"x": uplot.Scale(time=False)},
-        aspect=1.6,
-    )

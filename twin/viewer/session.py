@@ -4,6 +4,7 @@ steering, from a scenario made in memory whose programme is swapped for the manu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,12 +14,20 @@ from twin.controller.pi import OrientationPI
 from twin.controller.programme import TrajectoryProgramme, arc_angle
 from twin.design import Design, load_design
 from twin.field import load_calibration, load_coils
-from twin.loop import SimLoop
+from twin.loop import Sample, SimLoop
 from twin.model.mjcf import Configuration, mount_rotation
 from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
-from twin.scenario.schema import MAX_DURATION_S, Scenario, Schedule, Trajectory, load_scenario
+from twin.scenario.schema import (
+    MAX_DURATION_S,
+    Navigation,
+    Scenario,
+    Schedule,
+    Trajectory,
+    load_scenario,
+)
 from twin.viewer.camera import release_gl_context
+from twin.viewer.rehearsal import RehearsalRun, scenario_toml
 
 FREE_STEERING = "free steering"
 FREE_MANIPULATOR = "long"
@@ -42,10 +51,16 @@ class Session:
     design: Design
     manual: ManualController | None  # free steering only: the field the GUI sets
     desired: np.ndarray | None  # (n, 3) the wanted tip path, when the scenario traces one
+    rehearsal: RehearsalRun | None = None  # a navigation scenario: steered in the browser
 
     @property
     def control_period(self) -> float:
         return self.loop.control_period
+
+    @property
+    def on_sample(self) -> Callable[[Sample], None] | None:
+        """What the loop's `run` tells of every tick (the rehearsal's record)."""
+        return None if self.rehearsal is None else self.rehearsal.observe
 
 
 def free_steering(manipulator: str, configuration: Configuration) -> Session:
@@ -78,11 +93,20 @@ def free_window(scenario: Scenario) -> int:
     return max(round(FREE_WINDOW_S * scenario.rates.control_hz), 2)
 
 
-def from_scenario(scenario: Scenario) -> Session:
+def from_scenario(scenario: Scenario, source: str | None = None) -> Session:
     """The scenario's loop as `twin run` builds it; the building thread lets go of the tip
-    camera's GL context, so that the viewer's sim thread can render with it."""
+    camera's GL context, so that the viewer's sim thread can render with it.
+
+    A navigation scenario is rehearsed: steered by hand or handed to the autopilot, keeping
+    the latest FREE_WINDOW_S of samples (its rehearsal records every tick's command); a
+    recording holds `source`, the scenario's file, or without one the scenario as TOML."""
     loop = build_loop(scenario)
     release_gl_context()
+    if isinstance(scenario.control, Navigation) and scenario.control.replay is None:
+        rehearsal = RehearsalRun(loop, scenario, source or scenario_toml(scenario))
+        loop.keep_samples = free_window(scenario)
+        loop.reset()  # the record is made anew, bounded
+        return Session(scenario, loop, load_design(scenario.manipulator), None, None, rehearsal)
     programme = loop.controller
     desired = None
     if isinstance(programme, TrajectoryProgramme):

@@ -1,0 +1,35 @@
+"""Small helpers for the panel's widgets."""
+
+from __future__ import annotations
+
+from typing import TypeVar
+
+import numpy as np
+import viser
+from viser import uplot
+
+T = TypeVar("T")
+AXIS_COLOURS = ("#d9534f", "#3c9d3c", "#3b6fd8")
+
+
+def set_value(handle: viser.GuiInputHandle[T], value: T) -> None:
+    """`handle.value = value`. viser's setter works, but mypy cannot see it: viser defines a
+    method between the property's getter and its `@value.setter`, so the setter is lost."""
+    handle.value = value  # type: ignore[misc]
+
+
+def plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUplotHandle:
+    colours = (*AXIS_COLOURS, "#888888")
+    return gui.add_uplot(
+        data=tuple(np.zeros(2) for _ in range(len(names) + 1)),
+        series=(
+            uplot.Series(label="t (s)"),
+            *(
+                uplot.Series(label=n, stroke=c, width=1.5)
+                for n, c in zip(names, colours, strict=False)
+            ),
+        ),
+        title=title,
+        scales={"x": uplot.Scale(time=False)},
+        aspect=1.6,
+    )
