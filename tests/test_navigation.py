@@ -18,7 +18,8 @@ from twin.field import load_calibration
 from twin.loop import Readings
 from twin.model.chain import build_chain
 from twin.model.mjcf import mount_rotation
-from twin.navigation.metrics import reached_at, scenario_routes
+from twin.navigation.metrics import scenario_routes
+from twin.navigation.progress import reached_targets
 from twin.navigation.replay import Recording, load_recording
 from twin.navigation.route import route_to
 from twin.paths import SCENARIOS
@@ -60,7 +61,7 @@ def test_a_target_outside_the_lumen_is_refused() -> None:
 
     phantom = load_phantom("heart")
     outside = replace(phantom, targets={"X": np.array([0.02, 0.03, 0.0])})
-    with pytest.raises(TwinError, match="target 'X' lies outside"):
+    with pytest.raises(TwinError, match=r"target 'X' lies [\d.]+ mm outside its lumen"):
         route_to(placed(outside, "horizontal"), "X")
 
 
@@ -82,9 +83,12 @@ def test_the_model_estimate_moves_with_the_stage_encoder() -> None:
 def test_reached_needs_the_hold() -> None:
     times = np.arange(0, 3, 0.05)
     distance = np.where((times >= 1.0) & (times < 1.3), 0.001, 0.01)  # 0.3 s inside
-    assert reached_at(times, distance, 2e-3, 0.5) is None
-    distance[(times >= 2.0) & (times < 2.6)] = 0.0015  # 0.6 s inside
-    assert reached_at(times, distance, 2e-3, 0.5) == pytest.approx(2.5)
+    tips = distance[:, None] * np.array([[1.0, 0.0, 0.0]])
+    (state,) = reached_targets(times, tips, {"T": np.zeros(3)}, 2e-3, 0.5)
+    assert not state.reached and state.closest == pytest.approx(0.001)
+    tips[(times >= 2.0) & (times < 2.6)] = [0.0015, 0.0, 0.0]  # 0.6 s inside
+    (state,) = reached_targets(times, tips, {"T": np.zeros(3)}, 2e-3, 0.5)
+    assert state.reached and state.time == pytest.approx(2.5)
 
 
 @pytest.mark.parametrize("name", NAVIGATION)

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from twin.loop import Health, Sample
+from twin.navigation.progress import reached_targets, target_positions
 from twin.navigation.route import Route, route_to
-from twin.navigation.steering import Dwell
 from twin.scenario.schema import Navigation, Scenario
 
 MM = 1e3
@@ -24,15 +24,6 @@ def scenario_routes(scenario: Scenario) -> list[Route]:
     return [route_to(part, target) for target in scenario.control.targets]
 
 
-def reached_at(times: np.ndarray, distance: np.ndarray, radius: float, hold: float) -> float | None:
-    """When the tip first completed `hold` seconds within `radius` of a target (None: never),
-    counted on the control ticks as the autopilot and the dm_env task count it (`Dwell`)."""
-    dwell = Dwell(radius, hold)
-    return next(
-        (float(t) for t, d in zip(times, distance, strict=True) if dwell.update(t, d)), None
-    )
-
-
 def navigation_metrics(
     samples: Sequence[Sample], health: Health, scenario: Scenario, routes: Sequence[Route]
 ) -> dict[str, Any]:
@@ -42,18 +33,18 @@ def navigation_metrics(
     tips = np.array([s.truth.tip_position for s in samples]).reshape(-1, 3)
     stage = np.array([s.truth.stage_position for s in samples])
     force = np.array([s.truth.wall_force for s in samples] or [0.0])
-    targets: list[dict[str, Any]] = []
-    for route in routes:
-        distance = np.linalg.norm(tips - route.end, axis=1)
-        when = reached_at(times, distance, c.reached_mm / MM, c.reached_hold_s)
-        targets.append(
-            {
-                "name": route.target,
-                "reached": when is not None,
-                "time_s": when,
-                "closest_mm": float(distance.min() * MM) if len(distance) else float("nan"),
-            }
-        )
+    states = reached_targets(
+        times, tips, target_positions(routes), c.reached_mm / MM, c.reached_hold_s
+    )
+    targets: list[dict[str, Any]] = [
+        {
+            "name": t.name,
+            "reached": t.reached,
+            "time_s": t.time,
+            "closest_mm": t.closest * MM if len(tips) else float("nan"),
+        }
+        for t in states
+    ]
     progress = [max((route.progress(p) for p in tips), default=0.0) for route in routes]
     return {
         "targets": targets,

@@ -16,7 +16,7 @@ from twin.estimator.angles import tip_angles
 from twin.loop import Estimate, Health, Sample
 from twin.model.mjcf import mount_rotation
 from twin.navigation.metrics import missed_targets, navigation_metrics, scenario_routes
-from twin.scenario.schema import Navigation, Scenario
+from twin.scenario.schema import ClosedLoop, Navigation, Scenario
 from twin.sensors.vision import VISION
 
 MM = 1e3
@@ -119,7 +119,7 @@ def compute_metrics(
         routes = scenario_routes(scenario)
         extra["navigation"] = navigation_metrics(samples, health, scenario, routes)
         extra["estimate_error_mm"] = estimate_errors(kept) if kept else {}
-    elif kept and kept[0].command.target:
+    elif kept and isinstance(scenario.control, ClosedLoop):
         extra = closed_loop_metrics(kept, scenario)
     if health.walls.representation:
         extra["wall_contact"] = wall_contact_metrics(samples, health)

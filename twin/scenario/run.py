@@ -68,6 +68,10 @@ def prepare(path: Path, replay: bool = False) -> Prepared:
             source = path.parent / named
             recording = load_recording(source)
             recording.check_recorded_with(scenario, source)
+    if recording is not None:  # a rehearsal stopped early replays as long as it was recorded
+        scenario = scenario.model_copy(
+            update={"duration_s": min(scenario.duration_s, recording.duration)}
+        )
     try:
         return Prepared(path, scenario, build_loop(scenario, recording), source)
     except TwinError as error:  # what only the built parts can check: name the file too
