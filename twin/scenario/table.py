@@ -20,7 +20,8 @@ def table_two(results: list[Result]) -> str:
         "| Δx paper | Δy paper | Δz paper | Δd paper | health |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in (r for r in results if "tracking_error_mm" not in r.metrics):
+    static = [r for r in results if not {"tracking_error_mm", "navigation"} & set(r.metrics)]
+    for r in static:
         tip, shape = r.metrics["tip_error_mm"], r.metrics["shape_error_mm"]
         paper = r.scenario.paper
         b_max = getattr(r.scenario.control, "B_max_mT", float("nan"))
@@ -37,7 +38,33 @@ def table_two(results: list[Result]) -> str:
     closed = [r for r in results if "tracking_error_mm" in r.metrics]
     if closed:
         lines += ["", *closed_loop_table(closed)]
+    navigated = [r for r in results if "navigation" in r.metrics]
+    if navigated:
+        lines += ["", *navigation_table(navigated)]
     return "\n".join(lines) + "\n"
+
+
+def navigation_table(results: list[Result]) -> list[str]:
+    """The feasibility study (IV-C, Fig. 9): what each navigation run reached."""
+    lines = [
+        "## Navigation: the feasibility study (IV-C, Fig. 9)",
+        "",
+        "| scenario | targets reached (at s) | path (mm) | wall force max / mean (N) | health |",
+        "|---|---|---|---|---|",
+    ]
+    for r in results:
+        nav, health = r.metrics["navigation"], r.metrics["health"]
+        reached = ", ".join(
+            f"{t['name']} ({t['time_s']:.1f})" if t["reached"] else f"{t['name']} (missed)"
+            for t in nav["targets"]
+        )
+        force = nav["wall_force_N"]
+        state = "ok" if health["ok"] else "; ".join(health["problems"])
+        lines.append(
+            f"| {r.scenario.name} | {reached} | {nav['path_length_mm']:.0f} | "
+            f"{force['max']:.3f} / {force['mean']:.3f} | {state} |"
+        )
+    return lines
 
 
 def closed_loop_table(results: list[Result]) -> list[str]:
