@@ -125,10 +125,14 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path:
             first = tip_camera_image(image, tmp_path / "first.png")
             pushed = viewer.snapshot.time + 1.0  # 10 mm further in, however slow the machine
             wait_until(lambda: viewer.snapshot.time > pushed, timeout=60, what="1 s simulated")
-            time.sleep(0.5)  # the newest frame reaches the page
-            seen = tip_camera_image(image, TIP_CAMERA_SHOT)
-            assert len(np.unique(seen.reshape(-1, 3), axis=0)) > 100, "no camera image shown"
-            assert np.abs(seen.astype(int) - first).mean() > 1.0, "the camera image stands still"
+
+            def changed() -> bool:
+                # a loaded machine delivers the newest frame late: look again until it is there
+                seen = tip_camera_image(image, TIP_CAMERA_SHOT)
+                assert len(np.unique(seen.reshape(-1, 3), axis=0)) > 100, "no camera image"
+                return bool(np.abs(seen.astype(int) - first).mean() > 1.0)
+
+            wait_until(changed, timeout=30, what="the camera image to follow the push")
             shown = canvas(page, SCREENSHOT)
             # Measured: ~5400 more than the free-steering picture, whose coils' rings and
             # stop colours hold ~23000 such pixels.

@@ -3,16 +3,23 @@ file can be bad becomes one TwinError line naming the file and what to fix."""
 
 from __future__ import annotations
 
+import csv
+import io
+import math
 import sys
 import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
+import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from twin.errors import TwinError, validation_message
 
 Schema = TypeVar("Schema", bound=BaseModel)
+Header = TypeVar("Header")
 MAX_BYTES = 1 << 20  # no data file of ours comes near a megabyte
 
 
@@ -57,3 +64,62 @@ def _reason(error: BaseException) -> str:
     if "digits" in str(error):
         return f"an integer has more than {sys.get_int_max_str_digits()} digits"
     return str(error).split("\n")[0]
+
+
+@dataclass(frozen=True)
+class NumberTable:
+    """A CSV file of numbers as read: its header and its values."""
+
+    data: bytes  # the file's bytes (for hashing)
+    header: list[str]  # column names, stripped
+    values: np.ndarray  # (rows, columns)
+
+    def columns(self, names: tuple[str, ...]) -> np.ndarray:
+        return self.values[:, [self.header.index(name) for name in names]]
+
+
+def read_number_table(
+    path: Path, max_bytes: int, max_rows: int, row: str, columns: Callable[[list[str]], Header]
+) -> tuple[NumberTable, Header]:
+    """A measurements CSV (a header row, then one row of numbers per `row`; blank lines and
+    lines starting with '#' skipped), and what `columns` makes of its header (it refuses a
+    header it cannot use — first, as a wrong header also makes every row the wrong length).
+    A file without rows, a row of the wrong length or a cell that is not a finite number is
+    refused in one line naming the row and column."""
+    data = read_bytes(path, "measurements", max_bytes=max_bytes)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise TwinError(f"measurements file {path} is not UTF-8 text: {error.reason}") from None
+    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
+    if not lines:
+        raise TwinError(f"{path} is empty — give a header row and one row per {row}")
+    reader = csv.reader(io.StringIO("\n".join(lines)))
+    header = [name.strip() for name in next(reader)]
+    named = columns(header)
+    rows = list(reader)
+    if not rows:
+        raise TwinError(f"{path} has a header but no rows — add one row per {row}")
+    if len(rows) > max_rows:
+        raise TwinError(f"{path} has {len(rows)} rows, more than {max_rows} — thin them out")
+    values = np.empty((len(rows), len(header)))
+    for r, cells in enumerate(rows, start=2):
+        if len(cells) != len(header):
+            raise TwinError(
+                f"{path} row {r} has {len(cells)} values for {len(header)} columns — "
+                "one value per column"
+            )
+        for c, cell in enumerate(cells):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise TwinError(
+                    f"{path} row {r}, column {header[c]}: '{cell.strip()}' is not a number"
+                ) from None
+            if not math.isfinite(value):
+                raise TwinError(
+                    f"{path} row {r}, column {header[c]}: {cell.strip()} is not finite — "
+                    "drop the row or measure it again"
+                )
+            values[r - 2, c] = value
+    return NumberTable(data, header, values), named

@@ -14,17 +14,14 @@ positions with the workspace and the tube's reach, and currents with the coils' 
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
-import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from twin.datafile import read_bytes
+from twin.datafile import read_number_table
 from twin.errors import TwinError
 from twin.field import CoilSystem, FieldSource, currents_for_field
 from twin.model.chain import Chain
@@ -61,49 +58,14 @@ def read_measurements(
     path: Path, chain: Chain, base: np.ndarray, coils: CoilSystem, field_map: FieldSource
 ) -> Measurements:
     """The file at `path`, checked against the tube (`chain`, its base at `base`) and coils."""
-    data = read_bytes(path, "measurements", max_bytes=16 << 20)
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as error:
-        raise TwinError(f"measurements file {path} is not UTF-8 text: {error.reason}") from None
-    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
-    if not lines:
-        raise TwinError(f"{path} is empty — give a header row and one row per held field")
-    reader = csv.reader(io.StringIO("\n".join(lines)))
-    header = [name.strip() for name in next(reader)]
-    given, measured_segments = _columns(path, header, len(chain.segment_arcs()))
-    rows = list(reader)
-    if not rows:
-        raise TwinError(f"{path} has a header but no measurements — add one row per held field")
-    if len(rows) > MAX_ROWS:
-        raise TwinError(f"{path} has {len(rows)} rows, more than {MAX_ROWS} — split it")
-    table = np.empty((len(rows), len(header)))
-    for r, row in enumerate(rows, start=2):
-        if len(row) != len(header):
-            raise TwinError(
-                f"{path} row {r} has {len(row)} values for {len(header)} columns — "
-                "one value per column"
-            )
-        for c, cell in enumerate(row):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise TwinError(
-                    f"{path} row {r}, column {header[c]}: '{cell.strip()}' is not a number"
-                ) from None
-            if not math.isfinite(value):
-                raise TwinError(
-                    f"{path} row {r}, column {header[c]}: {cell.strip()} is not finite — "
-                    "drop the row or measure it again"
-                )
-            table[r - 2, c] = value
-
-    def pick(names: tuple[str, ...]) -> np.ndarray:
-        return table[:, [header.index(name) for name in names]]
-
+    n_segments = len(chain.segment_arcs())
+    read, (given, measured_segments) = read_number_table(
+        path, 16 << 20, MAX_ROWS, "held field", lambda header: _columns(path, header, n_segments)
+    )
+    data, pick = read.data, read.columns
     tips = pick(TIP) * 1e-3
     segments = np.array(sorted(measured_segments), dtype=int)
-    shapes = np.empty((len(rows), len(segments), 3))
+    shapes = np.empty((len(read.values), len(segments), 3))
     for k, i in enumerate(segments):
         shapes[:, k] = pick(tuple(f"seg{i + 1}_{a}_mm" for a in "xyz")) * 1e-3
     arcs = chain.segment_arcs()

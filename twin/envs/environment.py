@@ -13,7 +13,8 @@ from twin.envs.task import NavigationTask
 from twin.loop import SimLoop
 from twin.model.mjcf import mount_rotation
 from twin.navigation.steering import Actuation, Steering
-from twin.scenario.navigation import build_navigation, control_period_of, routes_of, stage_range
+from twin.scenario.fused import control_period_of
+from twin.scenario.navigation import build_navigation, routes_of, stage_range
 from twin.scenario.parts import Parts, build_parts
 from twin.scenario.schema import Scenario
 

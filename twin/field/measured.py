@@ -10,16 +10,13 @@ norm relative to |B| row by row, RMS and max, in percent (and the RMS in mT).
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from twin.datafile import read_bytes
+from twin.datafile import read_number_table
 from twin.errors import TwinError
 from twin.field.calibration import MAX_DEGREE, Calibration, CalibrationPlan, fit_rows
 from twin.field.coils import CoilSystem
@@ -50,51 +47,10 @@ class MeasuredFit:
 
 
 def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
-    data = read_bytes(path, "measurements", max_bytes=64 << 20)
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as error:
-        raise TwinError(f"measurements file {path} is not UTF-8 text: {error.reason}") from None
-    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
-    if not lines:
-        raise TwinError(f"{path} is empty — give a header row and one row per probe reading")
-    reader = csv.reader(io.StringIO("\n".join(lines)))
-    header = [name.strip() for name in next(reader)]
-    for name in header:
-        if name not in (*POSITION, *CURRENTS, *FIELD):
-            raise TwinError(
-                f"{path}: unknown column '{name}' — use {', '.join((*POSITION, *CURRENTS, *FIELD))}"
-            )
-        if header.count(name) > 1:
-            raise TwinError(f"{path}: column {name} appears twice — keep one")
-    for name in (*POSITION, *CURRENTS, *FIELD):
-        if name not in header:
-            raise TwinError(f"{path}: missing column {name} — add it")
-    rows = list(reader)
-    if len(rows) > MAX_ROWS:
-        raise TwinError(f"{path} has {len(rows)} rows, more than {MAX_ROWS} — thin them out")
-    table = np.empty((len(rows), 9))
-    order = [header.index(name) for name in (*POSITION, *CURRENTS, *FIELD)]
-    for r, row in enumerate(rows, start=2):
-        if len(row) != len(header):
-            raise TwinError(
-                f"{path} row {r} has {len(row)} values for {len(header)} columns — "
-                "one value per column"
-            )
-        for c, column in enumerate(order):
-            cell = row[column]
-            try:
-                value = float(cell)
-            except ValueError:
-                raise TwinError(
-                    f"{path} row {r}, column {header[column]}: '{cell.strip()}' is not a number"
-                ) from None
-            if not math.isfinite(value):
-                raise TwinError(
-                    f"{path} row {r}, column {header[column]}: {cell.strip()} is not finite — "
-                    "drop the row or measure it again"
-                )
-            table[r - 2, c] = value
+    read, _ = read_number_table(
+        path, 64 << 20, MAX_ROWS, "probe reading", lambda header: _check_columns(path, header)
+    )
+    table, data = read.columns((*POSITION, *CURRENTS, *FIELD)), read.data
     positions = table[:, :3] * 1e-3
     outside = ~coils.contains(positions)
     if outside.any():
@@ -107,6 +63,18 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
     return ProbeData(
         Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], table[:, 6:] * 1e-3
     )
+
+
+def _check_columns(path: Path, header: list[str]) -> None:
+    for name in header:
+        if name not in (*POSITION, *CURRENTS, *FIELD):
+            known = ", ".join((*POSITION, *CURRENTS, *FIELD))
+            raise TwinError(f"{path}: unknown column '{name}' — use {known}")
+        if header.count(name) > 1:
+            raise TwinError(f"{path}: column {name} appears twice — keep one")
+    for name in (*POSITION, *CURRENTS, *FIELD):
+        if name not in header:
+            raise TwinError(f"{path}: missing column {name} — add it")
 
 
 def fit_measured(

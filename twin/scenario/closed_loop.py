@@ -12,12 +12,18 @@ from twin.controller.pi import Gains, OrientationPI
 from twin.controller.programme import FieldSchedule
 from twin.controller.targets import plan_targets
 from twin.estimator.angles import tip_axis
-from twin.estimator.fusion import FusionEstimator
 from twin.estimator.model import ModelEstimator
-from twin.loop import SimLoop, effective_rate, period_steps
+from twin.loop import SimLoop, period_steps
 from twin.model.mjcf import mount_position, mount_rotation
 from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.checks import check_closed_loop_fields, check_path_in_workspace
+from twin.scenario.fused import (
+    control_period_of,
+    fibre_sensor,
+    fused_estimator,
+    fused_loop,
+    reconstruction_of,
+)
 from twin.scenario.parts import Parts
 from twin.scenario.schema import ClosedLoop, Scenario
 from twin.sensors import (
@@ -25,13 +31,11 @@ from twin.sensors import (
     VISION,
     Calibration,
     FbgSensor,
-    Fibre,
     RenderedStereo,
     ShapeReconstruction,
     StereoVision,
     calibrate,
 )
-from twin.sensors.dropout import Dropout
 
 CALIBRATION_HOLD = 2.5  # s per open-loop calibration shape: about 4 time constants
 CALIBRATION_TILTS_DEG = (15.0, 30.0)  # field directions from the base axis ...
@@ -42,16 +46,14 @@ CALIBRATION_RATE_HZ = 10.0
 def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     c = scenario.control
     assert isinstance(c, ClosedLoop)
-    s, f = scenario.sensors, scenario.fusion
+    s = scenario.sensors
     rotation = mount_rotation(scenario.configuration)
     base = mount_position(parts.nominal, scenario.configuration)
     dt = parts.plant.timestep
-    control_period = 1 / effective_rate(scenario.rates.control_hz, dt, "rates.control_hz")
+    control_period = control_period_of(parts, scenario)
     for key in ("fbg_rate_hz", "vision_rate_hz"):
         period_steps(getattr(s, key), dt, f"sensors.{key}")
-    fbg = FbgSensor(
-        parts.plant.chain, Fibre.from_design(parts.design), s.fbg_config(scenario.mismatch.seed)
-    )
+    fbg = fibre_sensor(parts, scenario)
     # the rendered rig is in the scene already (build_parts); the ideal stand-in reads the state
     rendered = [c for c in parts.cameras if isinstance(c, RenderedStereo)]
     vision: StereoVision | RenderedStereo = (
@@ -59,9 +61,7 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         if rendered
         else StereoVision(parts.plant.chain, s.vision_config(scenario.mismatch.seed + 1))
     )
-    reconstruction = ShapeReconstruction(
-        Fibre.from_design(parts.design), parts.nominal.length, base, rotation
-    )
+    reconstruction = reconstruction_of(parts, scenario)
 
     def model() -> QuasiStaticModel:
         return parts.quasi_static(scenario)
@@ -76,15 +76,7 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         )
         reconstruction = replace(reconstruction, calibration=calibration)
 
-    estimator = FusionEstimator(
-        ModelEstimator(model(), parts.field_map),
-        reconstruction,
-        parts.nominal.segment_arcs(),
-        rotation,
-        f.position_noise(),
-        f.angle_noise(),
-        dt=control_period,
-    )
+    estimator = fused_estimator(parts, scenario, reconstruction)
     targets = plan_targets(
         c.path(),
         c.period_s,
@@ -108,18 +100,8 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         field_model=parts.field_map,
         limits=parts.limits,
     )
-    windows = [(start, end) for start, end in s.fbg_dropouts_s]
     cameras = [c for c in parts.cameras if c is not vision]
-    sensors = (Dropout(fbg, windows) if windows else fbg, vision, *cameras)
-    return SimLoop(
-        parts.plant,
-        estimator,
-        controller,
-        scenario.rates.control_hz,
-        sensors,
-        stop_on_divergence=f.on_divergence == "stop",
-        walls=parts.walls,
-    )
+    return fused_loop(parts, scenario, estimator, controller, fbg, (vision, *cameras))
 
 
 def calibrate_fibre(

@@ -4,17 +4,20 @@ autopilot (or a recorded rehearsal replayed) choosing the field and the stage.""
 
 from __future__ import annotations
 
-from twin.estimator.fusion import FusionEstimator
-from twin.estimator.model import ModelEstimator
-from twin.loop import Controller, SimLoop, effective_rate
-from twin.model.mjcf import STAGE_STROKE, mount_position, mount_rotation
+from twin.loop import Controller, SimLoop
+from twin.model.mjcf import STAGE_STROKE, mount_rotation
 from twin.navigation.autopilot import Autopilot
 from twin.navigation.replay import Recording, ReplayDriver
 from twin.navigation.route import Route, route_to
+from twin.scenario.fused import (
+    control_period_of,
+    fibre_sensor,
+    fused_estimator,
+    fused_loop,
+    reconstruction_of,
+)
 from twin.scenario.parts import Parts
 from twin.scenario.schema import Navigation, Scenario
-from twin.sensors import FbgSensor, Fibre, ShapeReconstruction
-from twin.sensors.dropout import Dropout
 from twin.sensors.stage import StageSensor, StageSensorConfig
 
 STROKE_MARGIN = 1e-3  # m the autopilot keeps from the stage's end stops
@@ -26,12 +29,6 @@ def routes_of(parts: Parts, scenario: Scenario) -> list[Route]:
     section = scenario.navigated()
     part = parts.phantoms[scenario.phantom.index(section)]
     return [route_to(part, target) for target in scenario.control.targets]
-
-
-def control_period_of(parts: Parts, scenario: Scenario) -> float:
-    """s between control ticks, as the loop runs them (whole physics steps)."""
-    dt = parts.plant.timestep
-    return 1 / effective_rate(scenario.rates.control_hz, dt, "rates.control_hz")
 
 
 def stage_range() -> tuple[float, float]:
@@ -64,43 +61,15 @@ def build_navigation(
 ) -> SimLoop:
     """The loop of a navigation scenario, steered by the autopilot, by `recording`, or by
     `controller` (the dm_env task's driver); `keep_samples` as `SimLoop`'s."""
-    c = scenario.control
-    assert isinstance(c, Navigation) and scenario.stage is not None
-    s, f = scenario.sensors, scenario.fusion
-    rotation = mount_rotation(scenario.configuration)
-    base = mount_position(parts.nominal, scenario.configuration)
-    control_period = control_period_of(parts, scenario)
+    assert isinstance(scenario.control, Navigation) and scenario.stage is not None
+    s = scenario.sensors
     routes_of(parts, scenario)  # an unknown target is refused here, whoever steers
-    fbg = FbgSensor(
-        parts.plant.chain, Fibre.from_design(parts.design), s.fbg_config(scenario.mismatch.seed)
-    )
     stage = StageSensor(StageSensorConfig(rate_hz=s.fbg_rate_hz, seed=scenario.mismatch.seed + 2))
-    reconstruction = ShapeReconstruction(
-        Fibre.from_design(parts.design), parts.nominal.length, base, rotation
-    )
-    model = parts.quasi_static(scenario)
-    estimator = FusionEstimator(
-        ModelEstimator(model, parts.field_map),
-        reconstruction,
-        parts.nominal.segment_arcs(),
-        rotation,
-        f.position_noise(),
-        f.angle_noise(),
-        dt=control_period,
-    )
+    estimator = fused_estimator(parts, scenario, reconstruction_of(parts, scenario))
     if controller is None:
-        controller = (
-            ReplayDriver(recording, control_period) if recording else autopilot_of(parts, scenario)
-        )
-    windows = [(start, end) for start, end in s.fbg_dropouts_s]
-    sensors = (Dropout(fbg, windows) if windows else fbg, stage, *parts.cameras)
-    return SimLoop(
-        parts.plant,
-        estimator,
-        controller,
-        scenario.rates.control_hz,
-        sensors,
-        stop_on_divergence=f.on_divergence == "stop",
-        keep_samples=keep_samples,
-        walls=parts.walls,
+        period = control_period_of(parts, scenario)
+        controller = ReplayDriver(recording, period) if recording else autopilot_of(parts, scenario)
+    fbg = fibre_sensor(parts, scenario)
+    return fused_loop(
+        parts, scenario, estimator, controller, fbg, (stage, *parts.cameras), keep_samples
     )
