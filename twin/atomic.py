@@ -10,6 +10,8 @@ which only the asset tools and explicit flags pass.
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import glob
 import os
 import shutil
 import stat
@@ -66,6 +68,17 @@ def directory(path: Path) -> Iterator[Path]:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def discard_partial(path: Path) -> None:
+    """Remove what a writer of `path` left half-written when its process died mid-write (the
+    temporary siblings `write_bytes` and `directory` make); a finished `path` stays."""
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.{'?' * 8}.tmp"):  # mkstemp's names
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+
+
 def check_replaceable(path: Path, kind: str, overwrite: bool) -> None:
     """Refuse to replace anything but a regular file or folder that twin wrote there."""
     try:
@@ -100,14 +113,26 @@ def _ledger(folder: Path) -> set[str]:
 
 
 def _record(path: Path) -> None:
-    names = _ledger(path.parent)
-    if path.name in names:
-        return
-    ledger = path.parent / LEDGER
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{LEDGER}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as handle:
-        handle.write("".join(f"{name}\n" for name in sorted(names | {path.name})))
-    os.replace(tmp, ledger)
+    with _locked(path.parent):  # a sweep's workers record their folders into one at once
+        names = _ledger(path.parent)
+        if path.name in names:
+            return
+        ledger = path.parent / LEDGER
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{LEDGER}.", suffix=".tmp")
+        with os.fdopen(fd, "w") as handle:
+            handle.write("".join(f"{name}\n" for name in sorted(names | {path.name})))
+        os.replace(tmp, ledger)
+
+
+@contextlib.contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """An exclusive lock on the folder itself (no lock file to leave behind)."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 @contextlib.contextmanager

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import warnings
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -75,6 +76,50 @@ def run(
         atomic.write_text(out / "table2.md", table_two(results))
         typer.echo(f"table: {out / 'table2.md'}")
     if any(r.failures for r in results):
+        raise typer.Exit(1)
+
+
+class SweepBackend(StrEnum):
+    local = "local"
+    ray = "ray"
+
+
+@app.command()
+def sweep(
+    sweep_file: Annotated[
+        Path, typer.Argument(help="Sweep file: a base scenario and the values to vary.")
+    ],
+    out: Annotated[
+        Path, typer.Option(help="Folder for results.csv/.parquet, summary.md and each run's.")
+    ],
+    backend: Annotated[
+        SweepBackend, typer.Option(help="A process pool here, or Ray tasks.")
+    ] = SweepBackend.local,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Processes on this machine (default: its cores).")
+    ] = None,
+    address: Annotated[
+        str | None, typer.Option(help="Ray cluster address; without it a local Ray starts.")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Skip runs that completed in --out before.")
+    ] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run a scenario many times with values varied; one row of metrics per run."""
+    from twin.sweep.results import CSV, SUMMARY
+    from twin.sweep.run import run_sweep
+
+    outcome = run_sweep(sweep_file, out, backend.value, workers, address, resume, progress)
+    bad = [row for row in outcome.rows if row["status"] != "ok"]
+    for row in bad:
+        typer.echo(f"FAILED {row['run']} ({row['status']}): {row['reason']}", err=True)
+    typer.echo(
+        f"{outcome.plan.name}: {len(outcome.rows) - len(bad)} of {len(outcome.rows)} runs ok"
+        + (f" ({outcome.skipped} finished before)" if outcome.skipped else "")
+        + f"; results {out / CSV}, summary {out / SUMMARY}"
+    )
+    if bad:
         raise typer.Exit(1)
 
 

@@ -55,3 +55,9 @@ def phantom(as_json: JsonFlag = False) -> None:
 def camera(as_json: JsonFlag = False) -> None:
     """Tip camera: render and JPEG ms, headless real-time factor with and without it."""
     _run("camera", as_json)
+
+
+@app.command()
+def sweep(as_json: JsonFlag = False) -> None:
+    """16 short runs serially, on the local pool (2 workers) and on a local Ray: runs/min."""
+    _run("sweep", as_json)

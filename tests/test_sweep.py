@@ -1,0 +1,162 @@
+"""`twin sweep`: expansion, refusal of bad combinations, both backends, failures and resume.
+
+The runs are real (a 2.5 s open-loop square, no plots) through the command line's one error
+boundary, `twin.cli.run_cli`, on the local pool and on a local Ray."""
+
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from twin.cli import run_cli
+from twin.sweep.backends import TEST_HOOK
+from twin.sweep.results import TIMING
+from twin.sweep.spec import SweepFile, load_plan
+
+SWEEP = """
+scenario = "vertical_square_10mT.toml"
+[grid]
+mismatch.stiffness_scale = [1.0, 1.25]
+duration_s = [2.5]
+"control.settle_s" = [1]
+outputs.plots = [false]
+[random]
+count = 2
+seed = 4
+log_uniform."mismatch.moment_scale" = [0.7, 1.0]
+"""
+RUNS = [f"small-{k}" for k in range(4)]
+
+
+def write_sweep(folder: Path, text: str = SWEEP, name: str = "small") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def sweep(path: Path, out: Path, *flags: str) -> int:
+    return run_cli(["sweep", str(path), "--out", str(out), "--no-progress", *flags])
+
+
+def table(out: Path) -> list[dict[str, object]]:
+    return pq.read_table(out / "results.parquet").to_pylist()
+
+
+def same(a: object, b: object) -> bool:
+    nan = isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)
+    return nan or a == b
+
+
+@pytest.fixture(scope="module")
+def local_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("local")
+    assert sweep(write_sweep(folder), folder / "out", "--workers", "2") == 0
+    return folder / "out"
+
+
+def test_expansion_is_the_grid_times_the_draws_and_deterministic_by_seed() -> None:
+    text = SWEEP.replace("count = 2", "count = 3").replace("[1.0, 1.25]", "[1.0, 1.25, 1.5]")
+    first = SweepFile.model_validate(tomllib.loads(text)).combinations()
+    again = SweepFile.model_validate(tomllib.loads(text)).combinations()
+    other = SweepFile.model_validate(tomllib.loads(text.replace("seed = 4", "seed = 5")))
+    assert first == again and len(first) == 9
+    assert [c["mismatch.stiffness_scale"] for c in first] == [1.0] * 3 + [1.25] * 3 + [1.5] * 3
+    draws = [c["mismatch.moment_scale"] for c in first[:3]]
+    assert [c["mismatch.moment_scale"] for c in first[3:6]] == draws  # every draw per grid point
+    assert all(isinstance(d, float) and 0.7 <= d <= 1.0 for d in draws) and len(set(draws)) == 3
+    assert [c["mismatch.moment_scale"] for c in other.combinations()[:3]] != draws
+    assert all(c["duration_s"] == 2.5 and c["outputs.plots"] is False for c in first)
+
+
+def test_every_run_gets_its_own_scenario_name_and_values(tmp_path: Path) -> None:
+    plan = load_plan(write_sweep(tmp_path))
+    assert [run.name for run in plan.runs] == RUNS
+    assert [run.scenario.name for run in plan.runs] == RUNS
+    assert plan.runs[2].scenario.mismatch.stiffness_scale == 1.25
+    assert (
+        plan.runs[1].scenario.mismatch.moment_scale == plan.runs[1].values["mismatch.moment_scale"]
+    )
+    assert plan.varying() == ["mismatch.stiffness_scale", "mismatch.moment_scale"]
+
+
+@pytest.mark.parametrize(
+    ("grid", "key"),
+    [
+        ("mismatch.stiffness_scale = [1.0, 20]", "mismatch.stiffness_scale"),  # the schema
+        ("control.B_max_mT = [10, 900]", "control.B_max_mT"),  # only the built coils can tell
+        ("mismatch.stifness_scale = [1.0, 2.0]", "mismatch.stifness_scale"),
+    ],
+)
+def test_a_bad_combination_refuses_the_sweep_in_one_line_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], grid: str, key: str
+) -> None:
+    text = f'scenario = "vertical_square_10mT.toml"\n[grid]\n{grid}\n'
+    path = write_sweep(tmp_path, text, "bad")
+    capsys.readouterr()
+    assert sweep(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err
+    bad = "bad-0" if "stifness" in key else "bad-1"  # the first combination that is wrong
+    assert f"run {bad} (" in err and key in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_local_pool_and_ray_give_the_same_table(local_out: Path, tmp_path: Path) -> None:
+    assert sweep(write_sweep(tmp_path), tmp_path / "out", "--backend", "ray", "--workers", "2") == 0
+    local, ray = table(local_out), table(tmp_path / "out")
+    assert [row["run"] for row in local] == RUNS and [row["status"] for row in local] == ["ok"] * 4
+    assert local[0]["tip_error_mm.y.mean"] != local[2]["tip_error_mm.y.mean"]  # values matter
+    assert list(local[0]) == list(ray[0])
+    for a, b in zip(local, ray, strict=True):
+        assert {k: v for k, v in a.items() if k not in TIMING and not same(v, b[k])} == {}
+    assert all((tmp_path / "out" / run / "metrics.json").is_file() for run in RUNS)
+
+
+def test_the_table_is_the_same_rows_as_csv_and_parquet(local_out: Path) -> None:
+    with (local_out / "results.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    parquet = table(local_out)
+    assert len(rows) == len(parquet) == 4 and list(rows[0]) == list(parquet[0])
+    for text, typed in zip(rows, parquet, strict=True):
+        for key, value in typed.items():
+            cell = text[key]
+            if value is None:
+                assert cell == ""
+            elif isinstance(value, bool) or not isinstance(value, int | float):
+                assert cell == str(value)
+            else:
+                assert same(float(cell), float(value)), key
+    assert {"health.ok", "health.problems", "shape_error_mm.mean", "wall_s"} <= set(rows[0])
+    summary = (local_out / "summary.md").read_text()
+    assert "4 ok, 0 failed, 0 killed" in summary
+    assert (local_out / "sweep_mismatch.moment_scale.png").stat().st_size > 1000
+
+
+def test_a_failed_or_killed_run_costs_only_itself_and_resume_reruns_only_those(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, out = write_sweep(tmp_path), tmp_path / "out"
+    monkeypatch.setenv(TEST_HOOK, "raise:small-1,exit:small-2")
+    assert sweep(path, out, "--workers", "2") == 1
+    rows = table(out)
+    assert [row["status"] for row in rows] == ["ok", "failed", "killed", "ok"]
+    assert "test hook: this run raises" in str(rows[1]["reason"])
+    assert "worker process died" in str(rows[2]["reason"])
+    assert rows[1]["shape_error_mm.mean"] is None and rows[3]["shape_error_mm.mean"] is not None
+    assert [p.name for p in sorted(out.iterdir()) if p.is_dir()] == ["small-0", "small-3"]
+    assert not list(out.glob(".small-2.*"))  # the dead worker's half-written folder is gone
+    assert "FAILED small-2 (killed)" in capsys.readouterr().err
+
+    # The finished runs would fail now if they ran again: resume must skip them.
+    monkeypatch.setenv(TEST_HOOK, "raise:small-0,raise:small-3")
+    assert sweep(path, out, "--workers", "2", "--resume") == 0
+    resumed = table(out)
+    assert [row["status"] for row in resumed] == ["ok"] * 4
+    assert resumed[0] == rows[0] and resumed[3] == rows[3]
+    assert "(2 finished before)" in capsys.readouterr().out

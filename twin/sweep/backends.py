@@ -1,0 +1,214 @@
+"""Where a sweep's runs execute: a local process pool, or Ray tasks (a cluster, or a local Ray
+started on demand). Both call the same `execute` in a worker process, and runs are
+deterministic, so both give the same rows.
+
+A run that raises costs only itself (`execute` turns it into a failed row). A worker process
+that dies takes down a process pool with every run in flight on it, so the pool keeps only as
+many runs in flight as it has workers: after a break, each of those is run again alone, and the
+one whose worker dies again is the run that killed it. Ray loses only the dead worker's task.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing
+import os
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+from twin import atomic
+from twin.errors import TwinError
+from twin.scenario.build import build_loop
+from twin.scenario.run import Prepared, run_prepared
+from twin.sweep.results import Row, failed_row, ok_row
+from twin.sweep.spec import Run
+
+# Tests only: "raise:RUN,exit:RUN" makes those runs raise, or end their worker mid-write.
+TEST_HOOK = "TWIN_SWEEP_TEST_HOOK"
+DIED = "its worker process died (it crashed, was killed or ran out of memory)"
+Record = Callable[[Row], None]
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class Task:
+    run: Run
+    out: Path  # absolute: a worker's working folder is not the caller's on every backend
+    source: Path  # the sweep file, named in the run's outputs
+
+
+def execute(task: Task) -> Row:
+    """One run, in a worker: its folder written by `twin run`'s machinery, its row returned."""
+    start = time.perf_counter()
+    try:
+        _test_hook(task)
+        prepared = Prepared(task.source, task.run.scenario, build_loop(task.run.scenario))
+        result = run_prepared(prepared, task.out, progress=False)
+    except Exception as error:  # a run that fails costs only itself: its row says why
+        return failed_row(task.run, "failed", _reason(error), time.perf_counter() - start)
+    return ok_row(task.run, result.metrics, time.perf_counter() - start)
+
+
+def _reason(error: Exception) -> str:
+    text = " ".join(str(error).split())
+    reason = text if isinstance(error, TwinError) else f"{type(error).__name__}: {text}"
+    return reason[:500]
+
+
+def _test_hook(task: Task) -> None:
+    for entry in os.environ.get(TEST_HOOK, "").split(","):
+        action, _, run = entry.partition(":")
+        if run == task.run.name and action == "raise":
+            raise RuntimeError("test hook: this run raises")
+        if run == task.run.name and action == "exit":
+            with atomic.directory(task.out / run):  # dies with its folder half-written
+                os._exit(3)
+
+
+class Backend(Protocol):
+    def run(self, tasks: list[Task], record: Record) -> None: ...
+
+
+class Serial:
+    """In this process, one run after another (the benchmark's baseline; no crash isolation)."""
+
+    def run(self, tasks: list[Task], record: Record) -> None:
+        for task in tasks:
+            record(execute(task))
+
+
+class LocalPool:
+    """A process pool on this machine. Spawned workers: MuJoCo's EGL contexts and numba's
+    threads do not survive a fork after they started."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+
+    def run(self, tasks: list[Task], record: Record) -> None:
+        waiting = deque(tasks)
+        with _one_thread_each():
+            while waiting:
+                for lost in self._until_broken(waiting, record):
+                    self._alone(lost, record)
+
+    def _until_broken(self, waiting: deque[Task], record: Record) -> list[Task]:
+        """Run tasks off `waiting` until it is empty or the pool breaks; the runs in flight
+        when it broke are returned."""
+        with _pool(self.workers) as pool:
+            flying: dict[Future[Row], Task] = {}
+            while waiting or flying:
+                while waiting and len(flying) < self.workers:
+                    task = waiting.popleft()
+                    flying[pool.submit(execute, task)] = task
+                done, _ = wait(flying, return_when=FIRST_COMPLETED)
+                if any(isinstance(f.exception(), BrokenProcessPool) for f in done):
+                    done = wait(flying).done  # the rest of the flight fails with it, at once
+                lost = []
+                for future in done:
+                    task = flying.pop(future)
+                    if isinstance(future.exception(), BrokenProcessPool):
+                        lost.append(task)
+                    else:
+                        record(future.result())
+                if lost:
+                    return lost
+        return []
+
+    def _alone(self, task: Task, record: Record) -> None:
+        with _pool(1) as pool:
+            try:
+                record(pool.submit(execute, task).result())
+            except BrokenProcessPool:
+                record(failed_row(task.run, "killed", DIED))
+
+
+@contextlib.contextmanager
+def _one_thread_each() -> Iterator[None]:
+    """Spawned workers inherit this environment: one BLAS/OpenMP thread each, as Ray gives its
+    tasks. A worker's own BLAS threads only spin against the other workers (on 2 cores, two
+    workers ran each run 2.5x slower than one process alone). A user's own setting stands."""
+    added = [name for name in THREAD_VARIABLES if name not in os.environ]
+    os.environ.update(dict.fromkeys(added, "1"))
+    try:
+        yield
+    finally:
+        for name in added:
+            os.environ.pop(name, None)
+
+
+@contextlib.contextmanager
+def _pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        yield pool
+    except BaseException:  # Ctrl-C: runs in flight end with their workers; the table is whole
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
+class RayTasks:
+    """Each run a Ray task of one CPU, never retried: a run whose worker dies is reported."""
+
+    def run(self, tasks: list[Task], record: Record) -> None:
+        import ray
+
+        remote = ray.remote(execute).options(num_cpus=1, max_retries=0)
+        flying = {remote.remote(task): task for task in tasks}
+        while flying:
+            done, _ = ray.wait(list(flying), num_returns=1)
+            for ref in done:
+                task = flying.pop(ref)
+                try:
+                    record(ray.get(ref))
+                except ray.exceptions.RayError as error:  # the worker died, or its node did
+                    first = str(error).strip().split("\n")[0]
+                    record(failed_row(task.run, "killed", f"its Ray worker died: {first}"))
+
+
+@contextlib.contextmanager
+def open_backend(name: str, workers: int | None, address: str | None) -> Iterator[Backend]:
+    """The named backend, started (a local Ray on demand) and shut down after."""
+    if address is not None and name != "ray":
+        raise TwinError("--address names a Ray cluster — add --backend ray, or drop --address")
+    if address is not None and workers is not None:
+        raise TwinError(
+            "--workers sizes this machine's pool or local Ray; a cluster at --address uses its "
+            "own CPUs — drop one of them"
+        )
+    count = workers or os.cpu_count() or 1
+    if name == "local":
+        yield LocalPool(count)
+        return
+    with _ray(address, count):
+        yield RayTasks()
+
+
+@contextlib.contextmanager
+def _ray(address: str | None, workers: int) -> Iterator[None]:
+    import ray
+
+    # Quiet: no dashboard, no banner, no worker logs mirrored onto the progress bar.
+    os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
+    try:
+        ray.init(
+            address=address,
+            num_cpus=workers if address is None else None,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.ERROR,
+        )
+    except (ConnectionError, RuntimeError, ValueError) as error:
+        where = f"the Ray cluster at {address}" if address else "a local Ray"
+        raise TwinError(f"cannot start {where}: {' '.join(str(error).split())[:300]}") from None
+    try:
+        yield
+    finally:
+        ray.shutdown()

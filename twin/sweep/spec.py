@@ -1,0 +1,243 @@
+"""The sweep file (TOML), validated strictly, and its expansion into runs.
+
+A sweep names a base scenario and the values to vary: grids (every combination of the listed
+values) and seeded random samples (uniform or log-uniform ranges). Keys are scenario keys in
+dotted form (`mismatch.stiffness_scale`, `phantom.0.position_mm`). Each run's scenario is the
+base file's table with the run's values put in, validated by the scenario schema and built, so
+a bad combination refuses the whole sweep before anything runs.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from twin.datafile import load_data
+from twin.errors import TwinError, validation_message
+from twin.paths import SCENARIOS
+from twin.scenario.build import build_loop
+from twin.scenario.schema import Scenario, _Strict
+
+Value = bool | int | float | str
+NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"  # a scenario name: one plain path component
+DottedKey = Annotated[
+    str, Field(pattern=r"^[A-Za-z_]\w*(\.(?:[A-Za-z_]\w*|\d+))*$", max_length=200)
+]
+Range = Annotated[list[float], Field(min_length=2, max_length=2)]
+MAX_RUNS = 100_000
+
+
+def _dotted(table: object) -> object:
+    """TOML reads `mismatch.stiffness_scale = ...` as a nested table: flatten it back to the
+    dotted keys, so quoted and bare keys mean the same."""
+    if not isinstance(table, dict):
+        return table  # the field's own validation names what is wrong
+    flat: dict[str, object] = {}
+    for key, value in table.items():
+        nested = _dotted(value) if isinstance(value, dict) else None
+        if isinstance(nested, dict):
+            flat |= {f"{key}.{inner}": v for inner, v in nested.items()}
+        else:
+            flat[key] = value
+    return flat
+
+
+class Random(_Strict):
+    """`count` draws, each sampling every key of `uniform` and `log_uniform` ([low, high])."""
+
+    count: Annotated[int, Field(ge=1, le=MAX_RUNS)]
+    seed: Annotated[int, Field(ge=0, lt=2**32)]
+    uniform: dict[DottedKey, Range] = Field(default_factory=dict)
+    log_uniform: dict[DottedKey, Range] = Field(default_factory=dict)
+
+    _flatten = field_validator("uniform", "log_uniform", mode="before")(_dotted)
+
+    @model_validator(mode="after")
+    def _ranges(self) -> Random:
+        if not self.uniform and not self.log_uniform:
+            raise ValueError("give at least one key in uniform or log_uniform")
+        for key in self.uniform.keys() & self.log_uniform.keys():
+            raise ValueError(f"'{key}' is in both uniform and log_uniform — keep one")
+        for table, ranges in (("uniform", self.uniform), ("log_uniform", self.log_uniform)):
+            for key, (low, high) in ranges.items():
+                if not low < high:
+                    raise ValueError(f"{table}.{key}: give [low, high] with low < high")
+                if table == "log_uniform" and low <= 0:
+                    raise ValueError(f"log_uniform.{key}: a log range needs low > 0")
+        return self
+
+    def draws(self) -> list[dict[str, float]]:
+        """The samples, deterministic by seed; drawn key by key, so adding a key leaves the
+        earlier keys' values as they were."""
+        rng = np.random.default_rng(self.seed)
+        columns = {
+            key: rng.uniform(low, high, self.count) for key, (low, high) in self.uniform.items()
+        }
+        for key, (low, high) in self.log_uniform.items():
+            columns[key] = np.exp(rng.uniform(math.log(low), math.log(high), self.count))
+        return [{key: float(v[k]) for key, v in columns.items()} for k in range(self.count)]
+
+    def keys(self) -> list[str]:
+        return [*self.uniform, *self.log_uniform]
+
+
+class SweepFile(_Strict):
+    scenario: Annotated[
+        str, Field(min_length=1, max_length=4096)
+    ]  # beside this file or in scenarios/
+    name: Annotated[str, Field(pattern=NAME, max_length=80)] | None = None  # default: file stem
+    grid: dict[DottedKey, Annotated[list[Value], Field(min_length=1, max_length=MAX_RUNS)]] = Field(
+        default_factory=dict
+    )
+    random: Random | None = None
+
+    _flatten = field_validator("grid", mode="before")(_dotted)
+
+    @model_validator(mode="after")
+    def _something_to_vary(self) -> SweepFile:
+        if not self.grid and self.random is None:
+            raise ValueError("nothing to vary — add a [grid] or a [random] table")
+        randoms = self.random.keys() if self.random else []
+        for key in self.grid.keys() & set(randoms):
+            raise ValueError(f"'{key}' is both in [grid] and in [random] — vary it in one")
+        if "name" in self.keys():
+            raise ValueError("the sweep names each run (from its own name) — do not vary 'name'")
+        runs = math.prod(len(values) for values in self.grid.values())
+        runs *= self.random.count if self.random else 1
+        if runs > MAX_RUNS:
+            raise ValueError(f"the sweep has {runs} runs, more than {MAX_RUNS} — vary fewer values")
+        return self
+
+    def keys(self) -> list[str]:
+        return [*self.grid, *(self.random.keys() if self.random else [])]
+
+    def combinations(self) -> list[dict[str, Value]]:
+        """Every grid combination (the first key varying slowest) with every random draw."""
+        grid = [
+            dict(zip(self.grid, values, strict=True))
+            for values in itertools.product(*self.grid.values())
+        ]
+        draws: list[dict[str, float]] = self.random.draws() if self.random else [{}]
+        return [{**g, **d} for g in grid for d in draws]
+
+
+@dataclass(frozen=True)
+class Run:
+    name: str  # the run's scenario name: it names its output folder
+    values: dict[str, Value]
+    scenario: Scenario
+
+
+@dataclass(frozen=True)
+class Plan:
+    path: Path  # the sweep file
+    name: str
+    base: Path  # the base scenario file
+    keys: list[str]  # the keys the sweep sets, in the order TOML reads them
+    runs: list[Run]
+
+    def varying(self) -> list[str]:
+        """The keys that take more than one value (a one-value grid only sets a key)."""
+        return [k for k in self.keys if len({repr(run.values[k]) for run in self.runs}) > 1]
+
+
+def load_plan(path: Path) -> Plan:
+    """The sweep's runs, each validated and built: any bad input is raised here."""
+    sweep = load_data(path, SweepFile, "sweep")[0]
+    name = sweep.name or sweep_name(path)
+    base = base_scenario(path, sweep.scenario)
+    raw = tomllib.loads(load_data(base, Scenario, "scenario")[1].decode())  # the base is valid
+    combinations = sweep.combinations()
+    width = len(str(len(combinations) - 1))
+    runs = [
+        checked_run(path, f"{name}-{k:0{width}d}", values, raw)
+        for k, values in enumerate(combinations)
+    ]
+    return Plan(path, name, base, sweep.keys(), runs)
+
+
+def sweep_name(path: Path) -> str:
+    if re.fullmatch(NAME, path.stem) and len(path.stem) <= 80:
+        return path.stem
+    raise TwinError(f'sweep file {path}: its file name cannot name runs — add name = "..."')
+
+
+def base_scenario(path: Path, given: str) -> Path:
+    """The base scenario: a path as given, beside the sweep file, or in the repo's scenarios/."""
+    where = Path(given)
+    for candidate in (where,) if where.is_absolute() else (path.parent / where, SCENARIOS / where):
+        if candidate.exists():
+            return candidate
+    raise TwinError(
+        f"sweep file {path}: scenario '{given}' is neither beside it nor in {SCENARIOS} "
+        "— check the path"
+    )
+
+
+def checked_run(path: Path, name: str, values: dict[str, Value], raw: dict[str, Any]) -> Run:
+    where = f"sweep file {path}: run {name} ({describe(values)})"
+    table = copy.deepcopy(raw)
+    for key, value in values.items():
+        put(table, key, value, where)
+    table["name"] = name
+    try:
+        scenario = Scenario.model_validate(table)
+    except ValidationError as error:
+        raise TwinError(validation_message(error, where)) from None
+    check_builds(scenario, where)
+    return Run(name, values, scenario)
+
+
+def put(table: dict[str, Any], key: str, value: Value, where: str) -> None:
+    """Set a dotted key in a scenario's table, making the sections it names; a number indexes
+    an array of tables (`phantom.0.placement`)."""
+    node: Any = table
+    parts = key.split(".")
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        at = ".".join(parts[: depth + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise TwinError(f"{where}: '{key}': {at} is not one of the {len(node)} entries")
+            part_key: int | str = int(part)
+        elif isinstance(node, dict):
+            part_key = part
+            if not last:
+                node.setdefault(part, {})
+        else:
+            raise TwinError(f"{where}: '{key}': {'.'.join(parts[:depth])} is a value, not a table")
+        if last:
+            node[part_key] = value
+        else:
+            node = node[part_key]
+
+
+def check_builds(scenario: Scenario, where: str) -> None:
+    """Build the run's loop: what only the built parts can check (fields the coils make, rates
+    at whole physics steps). The fibre's calibration is simulation, not a check, and takes
+    seconds per closed-loop run: the check skips it, the run does it."""
+    quick = scenario.model_copy(
+        update={"sensors": scenario.sensors.model_copy(update={"calibrate_fbg": False})}
+    )
+    try:
+        build_loop(quick)
+    except TwinError as error:
+        raise TwinError(f"{where}: {error}") from None
+
+
+def describe(values: dict[str, Value], keys: list[str] | None = None) -> str:
+    """`key=value, ...` for messages and reports (of `keys` only, if given)."""
+    return ", ".join(
+        f"{key}={value:.6g}" if isinstance(value, float) else f"{key}={value!r}"
+        for key, value in values.items()
+        if keys is None or key in keys
+    )
