@@ -107,6 +107,35 @@ def test_a_bad_combination_refuses_the_sweep_in_one_line_and_writes_nothing(
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(
+    ("text", "pattern"),
+    [
+        ('scenario = "vertical_square_10mT.toml"\n', "nothing to vary"),
+        ('scenario = "nope.toml"\n[grid]\nduration_s = [2]\n', "'nope.toml' is neither beside"),
+        ('scenario = "vertical_square_10mT.toml"\ngird = {}\n', "unknown key 'gird'"),
+        ('scenario = "vertical_square_10mT.toml"\n[grid]\nname = ["a"]\n', "do not vary 'name'"),
+        (
+            'scenario = "vertical_square_10mT.toml"\n[random]\ncount = 2\nseed = 1\n'
+            "log_uniform.duration_s = [0, 3]\n",
+            "log_uniform.duration_s: a log range needs low > 0",
+        ),
+        (
+            'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = [nan]\n',
+            "duration_s: give a list of finite",
+        ),
+    ],
+)
+def test_a_bad_sweep_file_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, pattern: str
+) -> None:
+    path = write_sweep(tmp_path, text, "bad")
+    capsys.readouterr()
+    assert sweep(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and pattern in err, err
+    assert not (tmp_path / "out").exists()
+
+
 def test_local_pool_and_ray_give_the_same_table(local_out: Path, tmp_path: Path) -> None:
     assert sweep(write_sweep(tmp_path), tmp_path / "out", "--backend", "ray", "--workers", "2") == 0
     local, ray = table(local_out), table(tmp_path / "out")

@@ -14,6 +14,7 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import socket
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -195,6 +196,8 @@ def open_backend(name: str, workers: int | None, address: str | None) -> Iterato
 def _ray(address: str | None, workers: int) -> Iterator[None]:
     import ray
 
+    if address is not None and address != "auto":
+        _check_reachable(address)
     # Quiet: no dashboard, no banner, no worker logs mirrored onto the progress bar.
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
     try:
@@ -212,3 +215,19 @@ def _ray(address: str | None, workers: int) -> Iterator[None]:
         yield
     finally:
         ray.shutdown()
+
+
+def _check_reachable(address: str) -> None:
+    """Fail in seconds: Ray retries an unreachable head for minutes, logging as it goes."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise TwinError(
+            f"--address {address!r}: give HOST:PORT, ray://HOST:PORT or auto (a running Ray here)"
+        )
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
+    except OSError as error:
+        raise TwinError(
+            f"cannot reach the Ray cluster at {address}: {error.strerror or error} — check "
+            "--address, or leave it out for a local Ray"
+        ) from None

@@ -29,9 +29,8 @@ from twin.scenario.schema import Scenario, _Strict
 
 Value = bool | int | float | str
 NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"  # a scenario name: one plain path component
-DottedKey = Annotated[
-    str, Field(pattern=r"^[A-Za-z_]\w*(\.(?:[A-Za-z_]\w*|\d+))*$", max_length=200)
-]
+KEY = re.compile(r"[A-Za-z_]\w*(\.(?:[A-Za-z_]\w*|\d+))*")
+DottedKey = Annotated[str, Field(max_length=200)]  # checked by `_dotted`, with a clearer message
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]
 MAX_RUNS = 100_000
 
@@ -46,9 +45,24 @@ def _dotted(table: object) -> object:
         nested = _dotted(value) if isinstance(value, dict) else None
         if isinstance(nested, dict):
             flat |= {f"{key}.{inner}": v for inner, v in nested.items()}
+        elif not KEY.fullmatch(key):
+            raise ValueError(f"'{key}' is not a dotted scenario key (like mismatch.seed)")
         else:
             flat[key] = value
     return flat
+
+
+def _values(table: object) -> object:
+    """A grid's values are one scenario value each: a number, a string or a boolean."""
+    table = _dotted(table)
+    for key, values in table.items() if isinstance(table, dict) else ():
+        for value in values if isinstance(values, list) else ():
+            scalar = isinstance(value, bool | int | float | str)
+            if not scalar or (isinstance(value, float) and not math.isfinite(value)):
+                raise ValueError(
+                    f"{key}: give a list of finite numbers, strings or booleans (got {value!r})"
+                )
+    return table
 
 
 class Random(_Strict):
@@ -91,16 +105,15 @@ class Random(_Strict):
 
 
 class SweepFile(_Strict):
-    scenario: Annotated[
-        str, Field(min_length=1, max_length=4096)
-    ]  # beside this file or in scenarios/
+    # the base scenario: a path beside this file, or in the repository's scenarios/
+    scenario: Annotated[str, Field(min_length=1, max_length=4096)]
     name: Annotated[str, Field(pattern=NAME, max_length=80)] | None = None  # default: file stem
     grid: dict[DottedKey, Annotated[list[Value], Field(min_length=1, max_length=MAX_RUNS)]] = Field(
         default_factory=dict
     )
     random: Random | None = None
 
-    _flatten = field_validator("grid", mode="before")(_dotted)
+    _flatten = field_validator("grid", mode="before")(_values)
 
     @model_validator(mode="after")
     def _something_to_vary(self) -> SweepFile:
