@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from twin.cli import run_cli
+from twin.paths import SCENARIOS
 from twin.sweep.backends import TEST_HOOK
 from twin.sweep.results import TIMING
 from twin.sweep.spec import SweepFile, load_plan
@@ -189,3 +190,13 @@ def test_a_failed_or_killed_run_costs_only_itself_and_resume_reruns_only_those(
     assert [row["status"] for row in resumed] == ["ok"] * 4
     assert resumed[0] == rows[0] and resumed[3] == rows[3]
     assert "(2 finished before)" in capsys.readouterr().out
+
+
+def test_the_shipped_example_sweep_is_valid() -> None:
+    plan = load_plan(SCENARIOS / "sweeps" / "stiffness_ki.toml")
+    assert len(plan.runs) == 8 and len({run.name for run in plan.runs}) == 8
+    assert plan.varying() == [
+        "mismatch.stiffness_scale",
+        "control.ki_Nm_per_rad_s2",
+        "sensors.fbg_noise_pm",
+    ]

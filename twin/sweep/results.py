@@ -144,7 +144,8 @@ def plot_name(key: str) -> str:
 
 def write_summary(out: Path, plan: Plan, rows: dict[str, Row]) -> None:
     ordered = in_order(plan, rows)
-    shown = [m for m in HEADLINE if any(_finite(row.get(m)) for row in ordered)]
+    # A metric no run has, or zero in every run (no saturation, no walls), would plot nothing.
+    shown = [m for m in HEADLINE if any(_finite(row.get(m)) and row[m] != 0 for row in ordered)]
     for key in plan.varying():
         atomic.write_bytes(out / plot_name(key), plot_against(key, shown, ordered))
     atomic.write_text(out / SUMMARY, summary_text(plan, ordered, shown))
