@@ -1,4 +1,4 @@
-"""`twin bench sweep`: one 16-run sweep (stiffness × integral gain of a 6 s closed-loop line)
+"""`twin bench sweep`: one 16-run sweep (stiffness × integral gain of an 8 s closed-loop line)
 run serially in this process, on the local pool with 2 workers and on a local Ray with 2 CPUs.
 
     wall_s              the backend's start, the 16 runs (each writing its folder and then
@@ -11,8 +11,9 @@ run serially in this process, on the local pool with 2 workers and on a local Ra
     load_1min           the machine's load average as the backend started: other work on
                         the cores slows the parallel backends most
 
-The pool's and Ray's workers start cold (imports, numba's cached kernels); the serial runs
-share this process, warmed by the checks.
+The pool's and Ray's workers start cold (imports, numba's cached kernels: about 2 s, once per
+worker); the serial runs share this process, warmed by the checks, so the baseline is the
+strictest one (a loop of `twin run` would start a process per run).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ scenario = "closed_line_rig_6Hz.toml"
 [grid]
 mismatch.stiffness_scale = [0.9, 1.0, 1.15, 1.3]
 control.ki_Nm_per_rad_s2 = [1e-4, 2e-4, 3e-4, 4e-4]
-duration_s = [6]
+duration_s = [8]
 control.settle_s = [2]
 sensors.vision = ["ideal"]        # the rendered rig's cameras would dominate the run
 sensors.calibrate_fbg = [false]   # the fibre's calibration is 30 s simulated per run
@@ -76,4 +77,4 @@ def run(as_json: bool) -> None:
         }
         for name, wall in walls.items()
     ]
-    emit(f"sweep ({runs} closed-loop runs of 6 s, {WORKERS} workers)", rows, as_json)
+    emit(f"sweep ({runs} closed-loop runs of 8 s, {WORKERS} workers)", rows, as_json)

@@ -184,7 +184,7 @@ def open_backend(name: str, workers: int | None, address: str | None) -> Iterato
             "--workers sizes this machine's pool or local Ray; a cluster at --address uses its "
             "own CPUs — drop one of them"
         )
-    count = workers or os.cpu_count() or 1
+    count = workers or len(os.sched_getaffinity(0))  # the cores this process may use
     if name == "local":
         yield LocalPool(count)
         return
