@@ -61,3 +61,9 @@ def camera(as_json: JsonFlag = False) -> None:
 def navigation(as_json: JsonFlag = False) -> None:
     """Navigation rehearsal headless (planar, spherical; camera on, off) and the dm_env task."""
     _run("navigation", as_json)
+
+
+@app.command()
+def sweep(as_json: JsonFlag = False) -> None:
+    """16 short runs serially, on the local pool (2 workers) and on a local Ray: runs/min."""
+    _run("sweep", as_json)
