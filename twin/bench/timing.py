@@ -40,8 +40,8 @@ def emit(title: str, rows: list[dict[str, Any]], as_json: bool) -> None:
         typer.echo(json.dumps({"benchmark": title, "rows": rows}, indent=2))
         return
     typer.echo(title)
-    keys = list(rows[0])
-    cells = [[_cell(row[k]) for k in keys] for row in rows]
+    keys = list(dict.fromkeys(k for row in rows for k in row))  # rows may differ (camera, env)
+    cells = [[_cell(row.get(k, "")) for k in keys] for row in rows]
     widths = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(keys)]
     typer.echo("  ".join(k.ljust(w) for k, w in zip(keys, widths, strict=True)))
     for c in cells:
