@@ -187,6 +187,12 @@ def test_a_scenario_names_its_recording(tmp_path: Path) -> None:
     again = prepare(tmp_path / "named.toml")
     again.loop.run(scenario.duration_s)
     first = np.array([s.truth.tip_position for s in loop.samples])
+    # the viewer opens it as the replay too, not as a rehearsal the autopilot steers
+    from twin.navigation.replay import ReplayDriver
+    from twin.viewer.session import from_scenario
+
+    session = from_scenario(load_scenario(tmp_path / "named.toml"), folder=tmp_path)
+    assert isinstance(session.loop.controller, ReplayDriver) and session.rehearsal is None
     np.testing.assert_array_equal(
         np.array([s.truth.tip_position for s in again.loop.samples]), first
     )

@@ -166,6 +166,18 @@ def load_recording(path: Path) -> Recording:
     return Recording(toml, tag, period, array)
 
 
+def named_recording(scenario: Scenario, folder: Path) -> Recording | None:
+    """The recording a scenario names (`control.replay`, relative to `folder`, its file's),
+    checked to be of this scenario; None when it names none."""
+    named = getattr(scenario.control, "replay", None)
+    if named is None:
+        return None
+    path = folder / named
+    recording = load_recording(path)
+    recording.check_recorded_with(scenario, path)
+    return recording
+
+
 def _row(row: object) -> list[float]:
     if not isinstance(row, list) or len(row) != ROW:
         raise ValueError(f"a command row must have {ROW} entries")

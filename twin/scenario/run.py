@@ -16,7 +16,7 @@ from twin.errors import TwinError
 from twin.loop import Sample, SimLoop
 from twin.navigation.figures import plot_field_and_stage, plot_path_3d, strip_instants
 from twin.navigation.metrics import scenario_routes
-from twin.navigation.replay import load_recording
+from twin.navigation.replay import load_recording, named_recording
 from twin.scenario.build import build_loop
 from twin.scenario.camera_outputs import (
     VideoRecorder,
@@ -63,11 +63,9 @@ def prepare(path: Path, replay: bool = False) -> Prepared:
         scenario = recording.scenario(path)
     else:
         scenario = load_scenario(path)
-        named = getattr(scenario.control, "replay", None)
-        if named is not None:
-            source = path.parent / named
-            recording = load_recording(source)
-            recording.check_recorded_with(scenario, source)
+        recording = named_recording(scenario, path.parent)
+        if recording is not None:
+            source = path.parent / str(getattr(scenario.control, "replay", ""))
     if recording is not None:  # a rehearsal stopped early replays as long as it was recorded
         scenario = scenario.model_copy(
             update={"duration_s": min(scenario.duration_s, recording.duration)}

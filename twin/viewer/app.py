@@ -617,7 +617,7 @@ class Start:
             source = self.scenario_file.read_text()
         except (OSError, UnicodeDecodeError):  # load_scenario read it just now
             source = None
-        return from_scenario(scenario, source)
+        return from_scenario(scenario, source, self.scenario_file.parent)
 
 
 def serve(start: Start, host: str, port: int) -> None:

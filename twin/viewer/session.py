@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -16,6 +17,7 @@ from twin.design import Design, load_design
 from twin.field import load_calibration, load_coils
 from twin.loop import Sample, SimLoop
 from twin.model.mjcf import Configuration, mount_rotation
+from twin.navigation.replay import named_recording
 from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
 from twin.scenario.schema import (
@@ -93,14 +95,17 @@ def free_window(scenario: Scenario) -> int:
     return max(round(FREE_WINDOW_S * scenario.rates.control_hz), 2)
 
 
-def from_scenario(scenario: Scenario, source: str | None = None) -> Session:
+def from_scenario(
+    scenario: Scenario, source: str | None = None, folder: Path = SCENARIOS
+) -> Session:
     """The scenario's loop as `twin run` builds it; the building thread lets go of the tip
     camera's GL context, so that the viewer's sim thread can render with it.
 
     A navigation scenario is rehearsed: steered by hand or handed to the autopilot, keeping
     the latest FREE_WINDOW_S of samples (its rehearsal records every tick's command); a
-    recording holds `source`, the scenario's file, or without one the scenario as TOML."""
-    loop = build_loop(scenario)
+    recording holds `source`, the scenario's file, or without one the scenario as TOML. A
+    scenario that names a recording (relative to `folder`, its file's) replays it."""
+    loop = build_loop(scenario, named_recording(scenario, folder))
     release_gl_context()
     if isinstance(scenario.control, Navigation) and scenario.control.replay is None:
         rehearsal = RehearsalRun(loop, scenario, source or scenario_toml(scenario))
