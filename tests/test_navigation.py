@@ -163,7 +163,7 @@ def test_a_recorded_rehearsal_replays_to_the_same_trajectory(tmp_path: Path) -> 
 
     out = tmp_path / "out"
     args = ["run", "--replay", str(tmp_path / "rehearsal.json"), "--out", str(out)]
-    assert run_cli([*args, "--no-progress"]) in (0, 1)  # 6 s reach no target: exit 1
+    assert run_cli([*args, "--no-progress"]) == 1  # 6 s reach no target: exit 1
     metrics = json.loads((out / "heart_targets" / "metrics.json").read_text())
     assert metrics["navigation"]["driver"] == f"replay of {tmp_path / 'rehearsal.json'}"
     rows = np.loadtxt(out / "heart_targets" / "timeseries.csv", delimiter=",", skiprows=1)

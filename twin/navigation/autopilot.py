@@ -102,7 +102,6 @@ class Autopilot:
         self.actuation.reset()
         self.dwell.reset()
         self.backing_until = -math.inf
-        self.done_at: list[float] = []  # when the autopilot believed each target reached
 
     @property
     def field_angles(self) -> np.ndarray:
@@ -146,7 +145,6 @@ class Autopilot:
         if self.current >= len(self.routes):
             return
         if self.dwell.update(time, float(np.linalg.norm(self.route.end - tip))):
-            self.done_at.append(time)
             self.current += 1
             self.dwell.reset()
 

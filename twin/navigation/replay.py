@@ -52,6 +52,7 @@ class Recording:
     scenario_fingerprint: str
     control_period: float  # s
     rows: np.ndarray  # (n, 9): t, currents (3), field (3), saturated, stage target (nan: none)
+    source: Path | None = None  # the file it was loaded from
 
     @classmethod
     def of(
@@ -163,7 +164,7 @@ def load_recording(path: Path) -> Recording:
     except (KeyError, TypeError, ValueError) as error:
         what = f"missing {error}" if isinstance(error, KeyError) else str(error)
         raise TwinError(f"{where} is not a usable recording: {what}") from None
-    return Recording(toml, tag, period, array)
+    return Recording(toml, tag, period, array, path)
 
 
 def named_recording(scenario: Scenario, folder: Path) -> Recording | None:

@@ -204,13 +204,7 @@ class QuasiStaticModel:
                 finite,
             ) = compiled.evaluate(
                 q,
-                kin.dof_joint,
-                kin.dof_slot,
-                kin.base_rotation,
-                kin.base_position,
-                kin.reach,
-                kin.link_com,
-                kin.magnet_offset,
+                *kin.frame_arrays,
                 kin.stiffness,
                 self._link_weight,
                 self._magnet_weight,
@@ -222,16 +216,7 @@ class QuasiStaticModel:
                 raise _not_finite(magnet)
             frames = Frames(rotation, origin[1:], axis, com, magnet, rotation[-1, :, 0])
             return _State(q, frames, moment, B, dBdp, energy, gradient, lever, torque)
-        rotation, origin, axis, com, magnet = compiled.frames(
-            q,
-            kin.dof_joint,
-            kin.dof_slot,
-            kin.base_rotation,
-            kin.base_position,
-            kin.reach,
-            kin.link_com,
-            kin.magnet_offset,
-        )
+        rotation, origin, axis, com, magnet = compiled.frames(q, *kin.frame_arrays)
         frames = Frames(rotation, origin[1:], axis, com, magnet, rotation[-1, :, 0])
         B, dBdp = _evaluate_field(field, magnet)
         moment = self._moment * frames.magnet_axis

@@ -49,6 +49,21 @@ class Kinematics:
     dipole_moment: float  # A·m² per magnet, along the magnet's +x
 
     @property
+    def frame_arrays(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the compiled frames (Eqs. 15–16) need after q, in the kernels' order."""
+        return (
+            self.dof_joint,
+            self.dof_slot,
+            self.base_rotation,
+            self.base_position,
+            self.reach,
+            self.link_com,
+            self.magnet_offset,
+        )
+
+    @property
     def n_dof(self) -> int:
         return len(self.dof_joint)
 

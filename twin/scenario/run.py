@@ -58,19 +58,17 @@ def prepare(path: Path, replay: bool = False) -> Prepared:
     """Load, validate and build: every error a scenario can have is raised here, before any
     run. With `replay`, `path` is a recording: its scenario, steered by its commands."""
     recording = load_recording(path) if replay else None
-    source = path if replay else None
     if recording is not None:
         scenario = recording.scenario(path)
     else:
         scenario = load_scenario(path)
         recording = named_recording(scenario, path.parent)
-        if recording is not None:
-            source = path.parent / str(getattr(scenario.control, "replay", ""))
     if recording is not None:  # a rehearsal stopped early replays as long as it was recorded
         scenario = scenario.model_copy(
             update={"duration_s": min(scenario.duration_s, recording.duration)}
         )
     try:
+        source = recording.source if recording is not None else None
         return Prepared(path, scenario, build_loop(scenario, recording), source)
     except TwinError as error:  # what only the built parts can check: name the file too
         raise TwinError(f"{path}: {error}") from None
@@ -117,7 +115,9 @@ def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:
         if s.tip_camera is not None and p.loop.samples:
             instants = default_instants(s.tip_camera, s.duration_s)
             if "navigation" in metrics and not s.tip_camera.strip_at_s:
-                instants = strip_instants(metrics) or instants  # as Fig. 9: at each target
+                # as Fig. 9, the views on the way and at each target (the end of a branch
+                # opens onto nothing the LED lights: a view there alone is black)
+                instants = sorted({*instants, *strip_instants(metrics)})
             frames = strip_frames(s.tip_camera, p.loop.plant.model, p.loop.samples, instants)
             (folder / "tip_camera_strip.png").write_bytes(strip_png(frames))
         write_report(folder / "report.md", metrics, s, failures)
