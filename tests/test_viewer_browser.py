@@ -116,15 +116,22 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path:
 
             # A phantom scenario: the phantom is the compiled model's own geoms, drawn, and
             # the tip camera's live image in the panel.
-            viewer.load(artery_push_with_camera(tmp_path), running=True)
+            # Paused for each look: Chromium's CPU WebGL takes ~5 s to screenshot this page, and
+            # the stage's push ends at 8.5 s of sim time.
+            viewer.load(artery_push_with_camera(tmp_path), running=False)
             wait_until(lambda: drawn(viewer), what="the artery scene drawn")
-            time.sleep(3.0)  # the browser has taken the phantom's mesh; the stage pushes
+            time.sleep(3.0)  # the browser has taken the phantom's mesh
+            viewer.play()
+            wait_until(lambda: viewer.snapshot.time > 2.0, what="the stage pushing (from 1.5 s)")
+            viewer.pause()
             label = page.get_by_text("tip camera: 200×200", exact=False)
             image = label.locator("xpath=following-sibling::div//img")
             image.scroll_into_view_if_needed()
             first = tip_camera_image(image, tmp_path / "first.png")
             pushed = viewer.snapshot.time + 1.0  # 10 mm further in, however slow the machine
+            viewer.play()
             wait_until(lambda: viewer.snapshot.time > pushed, timeout=60, what="1 s simulated")
+            viewer.pause()
 
             def changed() -> bool:
                 # a loaded machine delivers the newest frame late: look again until it is there
@@ -137,6 +144,7 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path:
             # Measured: ~5400 more than the free-steering picture, whose coils' rings and
             # stop colours hold ~23000 such pixels.
             assert phantom_pixels(shown) - phantom_pixels(free) > 2000, "no phantom to be seen"
+            viewer.play()
 
             # Another manipulator from its dropdown: the loop and the scene are rebuilt.
             row(page, "manipulator").locator("input[role='combobox']").click()
