@@ -19,6 +19,10 @@ a 10-13 ms render is ~10× the physics, and the 15 % goal needs ≤ 0.2 ms a fra
 EGL) or a sim no faster than ~1.1× real time. `render_cpu_at_1x` is the share of one CPU the
 camera takes when the sim is paced to real time (the viewer at 1×).
 
+The `tip (viewer panel, …)` rows count the images the viewer's panel shows per wall second
+(server side: the image handle replaced), flat out and at the viewer's default 1×, beside
+the frames the camera made and the sim's real-time factor (goal ≥ 25 images/s).
+
 The `stereo` row times one frame of `twin/sensors/stereo.py`'s rendered stereo pair (two
 480×360 segmentation renders, segmentation, fits and triangulation) on the rig it is for, the
 long tube hanging straight; its `rate_hz` is the most it can run at (goal ≥ 30 Hz). Without
@@ -52,16 +56,18 @@ DURATION_S = 4.0  # the README's schedule: held retracted to 1.5 s, then in to -
 MEASURE_AT_S = 3.0  # mid-insertion: the lumen fills the view
 ROUNDS = 3  # alternating, best of: noise on a shared machine only adds time
 JPEG_QUALITY = 75  # viser's default
+VIEWER_DURATION_S = 120.0  # s simulated: the viewer row's count ends long before
 
 
-def navigation(camera: tuple[int, int] | None) -> Scenario:
-    """The navigation scene as a scenario, with the tip camera at `camera` = (w, h) px."""
+def navigation(camera: tuple[int, int] | None, duration_s: float = DURATION_S) -> Scenario:
+    """The navigation scene as a scenario, with the tip camera at `camera` = (w, h) px; a
+    longer `duration_s` holds the stage where the insertion ends."""
     data: dict[str, Any] = {
         "rig": "feasibility",
         "name": "bench_camera",
         "fidelity": "planar",
-        "duration_s": DURATION_S,
-        "control": {"kind": "field", "points": [[0, 0, 0, 36], [DURATION_S, 0, 0, 36]]},
+        "duration_s": duration_s,
+        "control": {"kind": "field", "points": [[0, 0, 0, 36], [duration_s, 0, 0, 36]]},
         "stage": {
             "start_mm": -45,
             "max_speed_mm_per_s": 10,
@@ -162,9 +168,13 @@ def stereo_row() -> dict[str, Any]:
     return row
 
 
-def viewer_row(seconds: float = 4.0) -> dict[str, Any]:
-    """The live image in the viewer's panel, the sim flat out: images shown per wall second,
-    beside the frames the camera made in that time (the panel cannot show more)."""
+def viewer_row(speed: float | None, seconds: float = 4.0) -> dict[str, Any]:
+    """The live image in the viewer's panel, the sim at `speed` × real time (None: flat
+    out; 1 is the viewer's default): images shown per wall second,
+    beside the frames the camera made in that time (the panel cannot show more) and the
+    sim's real-time factor. The scenario lasts VIEWER_DURATION_S, so that it is still
+    running when the count ends (at 4 s it ended inside the window, and the idle rest of
+    the window read as 6-8 images/s)."""
     import socket
 
     from twin.viewer.app import Viewer
@@ -173,7 +183,8 @@ def viewer_row(seconds: float = 4.0) -> dict[str, Any]:
     with socket.socket() as probe:  # a free port on this machine's loopback
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    viewer = Viewer(from_scenario(navigation(SIZES[0])), port=port, speed=None)
+    session = from_scenario(navigation(SIZES[0], VIEWER_DURATION_S))
+    viewer = Viewer(session, port=port, speed=speed)
     try:
         time.sleep(1.0)  # past the first frames
         shown, sim, wall = len(viewer.image_updates), viewer.snapshot.time, time.perf_counter()
@@ -181,21 +192,27 @@ def viewer_row(seconds: float = 4.0) -> dict[str, Any]:
         elapsed = time.perf_counter() - wall
         images = (len(viewer.image_updates) - shown) / elapsed
         made = (viewer.snapshot.time - sim) * viewer.session.loop.rates["tip_camera"] / elapsed
+        rtf = (viewer.snapshot.time - sim) / elapsed
+        if not viewer.snapshot.running:
+            raise RuntimeError("the viewer's scenario ended inside the count: lengthen it")
     finally:
         viewer.close()
     return {
-        "camera": "tip (viewer panel)",
+        "camera": "tip (viewer panel, flat out)"
+        if speed is None
+        else f"tip (viewer panel, {speed:g}x)",
         "width": SIZES[0][0],
         "height": SIZES[0][1],
         "viewer_images_per_s": images,
         "frames_made_per_s": made,
+        "sim_rtf_with": rtf,
     }
 
 
 def run(as_json: bool) -> None:
     without = max(real_time_factor(navigation(None)) for _ in range(ROUNDS))
     rows = [tip_row(size, without) for size in SIZES]
-    rows.append(viewer_row())
+    rows += [viewer_row(speed) for speed in (None, 1.0)]
     rows.append(stereo_row())
     emit(
         f"tip camera cost (navigation scene, {DURATION_S:g} s simulated flat out, best of "

@@ -540,7 +540,10 @@ class Viewer:
         FRAME_HZ grid as the scene's frames are (viser encodes it as JPEG here, ~0.3-0.5 ms at
         200×200: on the viewer's one CPU another thread would cost the sim the same)."""
         now = time.perf_counter()
-        if self._image is None or now < self._image_due:
+        # Half a period early is on time: at 1× the camera's 28.6 frames/s come at the
+        # chunks' ends, up to half a frame off their grid, and a strict grid dropped every
+        # fifth (24 shown per s). The grid still holds the mean to FRAME_HZ flat out.
+        if self._image is None or now < self._image_due - 0.5 / FRAME_HZ:
             return
         self._image.image = frame.image
         self.image_updates.append(now)
