@@ -64,3 +64,20 @@ def test_polynomial_field_rejects_bad_tables_and_non_finite_values(fitted) -> No
     table[0, 0] = np.nan
     with pytest.raises(TwinError, match="non-finite"):
         QuasiStaticModel(CHAIN).solve(PolynomialField(fitted._links, table))
+
+
+def test_the_compiled_iteration_hands_an_unstable_pose_to_the_escape_step(fitted) -> None:
+    """A field against the hanging tube's magnets (tilted 10°, 40 mT): the straight start
+    is unstable, its Hessian indefinite. The compiled iteration stops there and the Python
+    one takes the escape step and goes on: the same solve as Python's all the way."""
+    tilt = np.radians(10)
+    table = np.zeros((len(fitted._links), 12))
+    table[0, :3] = 40e-3 * np.array([np.sin(tilt), 0.0, np.cos(tilt)])  # up; the tube hangs
+    polynomial = PolynomialField(fitted._links, table)
+    compiled, python = QuasiStaticModel(CHAIN), QuasiStaticModel(CHAIN)
+    a = compiled.solve(polynomial)
+    b = python.solve(lambda p: polynomial(p))  # not a PolynomialField: the Python iteration
+    assert a.converged and b.converged and a.iterations == b.iterations
+    assert a.tip_rotation[2, 0] > -0.9  # off the straight down (-z) pose, > 25° towards it
+    for name in ("q", "tip_position", "on_stop"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name

@@ -20,6 +20,7 @@ from twin.controller.programme import ramp
 from twin.controller.targets import Targets
 from twin.estimator.angles import tip_angles
 from twin.field import FieldSource, currents_for_field
+from twin.field.wrench import cross
 from twin.loop import Command, Estimate, Target
 
 
@@ -74,7 +75,7 @@ class OrientationPI:
     def _field(self, torque: np.ndarray, axis: np.ndarray, hold: float) -> tuple[np.ndarray, bool]:
         mu = self.dipole * axis
         tau = self.base_rotation @ np.array([0.0, torque[0], torque[1]])
-        field = np.cross(tau, mu) / (mu @ mu) + hold * self.hold_field * axis  # Eq. 14 inverted
+        field = cross(tau, mu) / (mu @ mu) + hold * self.hold_field * axis  # Eq. 14 inverted
         size = float(np.linalg.norm(field))
         if size > self.max_field:
             return field * (self.max_field / size), True

@@ -38,17 +38,18 @@ def magnet_wrench(
     """Forces (n, 3) N at each magnet's centre and torques (n, 3) N·m on it, from the field
     B (n, 3) T and its gradient dBdp (n, 3, 3) T/m (dBdp[k, i, j] = ∂B_i/∂p_j) there."""
     forces = (dBdp @ moments[:, :, None])[:, :, 0]  # F_i = Σ_j μ_j ∂B_i/∂p_j
-    return forces, _cross(moments, B)
+    return forces, cross(moments, B)
 
 
 _NEXT = np.array([1, 2, 0])
 _PREV = np.array([2, 0, 1])
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a × b; np.cross costs several times more on a few rows."""
-    return a.take(_NEXT, axis=1) * b.take(_PREV, axis=1) - a.take(_PREV, axis=1) * b.take(
-        _NEXT, axis=1
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b along the last axis (rows or one vector), as np.cross computes it; np.cross
+    costs several times more on a few rows (~17 µs on one vector)."""
+    return a.take(_NEXT, axis=-1) * b.take(_PREV, axis=-1) - a.take(_PREV, axis=-1) * b.take(
+        _NEXT, axis=-1
     )
 
 

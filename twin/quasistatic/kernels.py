@@ -431,6 +431,111 @@ def _evaluate_kernel(
     )
 
 
+# How `_newton_kernel` ended: at a solution or the iteration limit; where the line search
+# found no descent; at an indefinite Hessian (the escape step is Python's, on LAPACK); at a
+# configuration where the field is not finite.
+SOLVED, NO_DESCENT, INDEFINITE, NOT_FINITE = 0, 1, 2, 3
+
+
+def _newton_kernel(
+    q: np.ndarray,
+    dof_joint: np.ndarray,
+    dof_slot: np.ndarray,
+    base_rotation: np.ndarray,
+    base_position: np.ndarray,
+    reach: np.ndarray,
+    link_com: np.ndarray,
+    magnet_offset: np.ndarray,
+    stiffness: np.ndarray,
+    link_weight: np.ndarray,
+    magnet_weight: np.ndarray,
+    dipole: float,
+    links: np.ndarray,
+    table: np.ndarray,
+    bound: np.ndarray,
+    tolerance: float,
+    max_iterations: int,
+    stop_threshold: float,
+    armijo: float,
+    min_step: float,
+    rounding: float,
+    factor: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    has_factor: bool,
+) -> tuple[np.ndarray, tuple[Any, ...], int, int, tuple[np.ndarray, ...], bool]:
+    """`QuasiStaticModel.solve`'s projected Newton iteration from the feasible `q`, for the
+    polynomial field, in one call: each iterate's `_evaluate_kernel`, KKT residual, ε-active
+    set, LDLᵀ step (the stored `factor` of the last solve on the first step, where it has
+    the same free set) and Armijo line search, as the Python methods do them one by one.
+
+    Returns the last iterate q and its `_evaluate_kernel` values, the iterations taken, how it ended
+    (SOLVED, NO_DESCENT, INDEFINITE, NOT_FINITE) and the LDLᵀ factor (free, p, d, right)
+    stored for the next solve, with whether there is one."""
+    n = q.shape[0]
+    arrays = (dof_joint, dof_slot, base_rotation, base_position, reach, link_com, magnet_offset)
+    loads = (stiffness, link_weight, magnet_weight, dipole, links, table)
+    state = _evaluate_kernel(q, *arrays, *loads)
+    if not state[12]:
+        return q, state, 0, NOT_FINITE, factor, has_factor
+    iterations = 0
+    while True:
+        gradient = state[9]
+        residual = _kkt_kernel(q, gradient, stiffness, bound)
+        if residual <= tolerance or iterations == max_iterations:
+            return q, state, iterations, SOLVED, factor, has_factor
+        free, step = _active_kernel(q, gradient, stiffness, bound, min(residual, stop_threshold))
+        m = free.shape[0]
+        reuse = iterations == 0 and has_factor and factor[0].shape[0] == m
+        if reuse:
+            for i in range(m):
+                if factor[0][i] != free[i]:
+                    reuse = False
+                    break
+        if not reuse:
+            # the state's origin, axis, magnet, moment, B, dBdp, lever and torque
+            _, right, p, d, definite = _factor_kernel(
+                free,
+                stiffness,
+                dof_joint,
+                state[2],
+                state[1][1:],
+                state[4],
+                state[5],
+                state[6],
+                state[7],
+                state[10],
+                state[11],
+            )
+            if not definite:
+                return q, state, iterations, INDEFINITE, factor, False
+            factor, has_factor = (free, p, d, right), True
+        reduced = np.empty(m)
+        for i in range(m):
+            reduced[i] = gradient[free[i]]
+        newton = _solve_kernel(factor[1], factor[2], factor[3], reduced)
+        for i in range(m):
+            step[free[i]] = -newton[i]
+        # Armijo backtracking along the projected arc P(q + t·step)
+        energy, t, accepted = state[8], 1.0, False
+        trial_q = np.empty(n)
+        while t >= min_step:
+            decrease = 0.0
+            for k in range(n):
+                value = q[k] + t * step[k]
+                trial_q[k] = min(max(value, -bound[k]), bound[k])
+                decrease += gradient[k] * (trial_q[k] - q[k])
+            trial = _evaluate_kernel(trial_q, *arrays, *loads)
+            if not trial[12]:
+                return trial_q, trial, iterations, NOT_FINITE, factor, has_factor
+            if trial[8] <= energy + armijo * decrease + rounding * abs(energy):
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            return q, state, iterations, NO_DESCENT, factor, has_factor
+        q, state = trial_q.copy(), trial
+        iterations += 1
+
+
 def _result_kernel(
     q: np.ndarray,
     primary: np.ndarray,
@@ -472,6 +577,7 @@ class _Kernels(NamedTuple):
     weight: Callable[..., np.ndarray]
     polynomial: Callable[..., tuple[np.ndarray, np.ndarray]]
     evaluate: Callable[..., tuple[Any, ...]]
+    newton: Callable[..., tuple[Any, ...]]
     result: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
@@ -491,17 +597,27 @@ def kernels() -> _Kernels:
     # The fitted map's own kernels, so the model's field is the map's to the bit.
     field = field_kernels()
     module["_polynomial_kernel"] = field.polynomial_field
+    # ... and `_newton_kernel` calls these, `_evaluate_kernel` among them.
+    for name in (
+        "_evaluate_kernel",
+        "_factor_kernel",
+        "_solve_kernel",
+        "_active_kernel",
+        "_kkt_kernel",
+    ):
+        module[name] = jit(module[name])
     return _Kernels(
         module["_frames_kernel"],
         module["_load_kernel"],
-        jit(_factor_kernel),
+        module["_factor_kernel"],
         jit(_hessian_kernel),
-        jit(_solve_kernel),
-        jit(_active_kernel),
-        jit(_kkt_kernel),
+        module["_solve_kernel"],
+        module["_active_kernel"],
+        module["_kkt_kernel"],
         module["_finite_kernel"],
         field.weighted_table,
         field.polynomial_field,
-        jit(_evaluate_kernel),
+        module["_evaluate_kernel"],
+        jit(_newton_kernel),
         jit(_result_kernel),
     )
