@@ -1,8 +1,8 @@
 """`twin bench loop`: the closed loop's real-time factor at 6.5 Hz and 100 Hz control, where
 its time goes, and how close it runs to the bare physics.
 
-Each scenario is built once (the fibre calibrated as in a run) and run twice from reset:
-first as `twin run` runs it, for `real_time_factor`; then with every stage's method wrapped
+Each scenario is built once (the fibre calibrated as in a run), warmed up, and run twice
+from reset: first as `twin run` runs it, for `real_time_factor`; then with every stage's method wrapped
 in a timing proxy, for the breakdown. The proxies live here only, so the loop itself carries
 no instrumentation; they cost a few hundred ns per call, which lands in `record_us`.
 
@@ -22,6 +22,7 @@ no instrumentation; they cost a few hundred ns per call, which lands in `record_
 from __future__ import annotations
 
 import functools
+import itertools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -35,7 +36,14 @@ from twin.scenario.build import build_loop
 from twin.scenario.schema import load_scenario
 
 SIMULATED = 10.0  # s of each closed-loop scenario
+# s run first and reset: the process's one-time costs (the compiled kernels loaded from their
+# cache, ~0.3 s; the renderer made) are no part of the loop's speed
+WARM_UP = 1.0
 CEILING_STEPS = 2000  # bare mj_steps timed for the ceiling
+# The scenarios' rendered stereo pair (two software-GL renders per vision frame, ~30 ms on
+# this machine's llvmpipe), and the stand-in that reads the true centreline plus noise:
+# without a GPU the first bounds the loop, the second shows what the rest of it costs.
+VISION = ("rendered", "ideal")
 
 
 class _Clock:
@@ -114,9 +122,13 @@ def ceiling(loop: SimLoop) -> float:
 
 def run(as_json: bool) -> None:
     rows = []
-    for name in ("closed_line_rig_6Hz", "closed_line_rig_100Hz"):
+    for name, vision in itertools.product(("closed_line_rig_6Hz", "closed_line_rig_100Hz"), VISION):
         scenario = load_scenario(SCENARIOS / f"{name}.toml")
+        sensors = scenario.sensors.model_copy(update={"vision": vision})
+        scenario = scenario.model_copy(update={"sensors": sensors})
         loop = build_loop(scenario)
+        loop.run(WARM_UP)
+        loop.reset()
         start = time.perf_counter()
         loop.run(SIMULATED)
         wall = time.perf_counter() - start
@@ -134,6 +146,7 @@ def run(as_json: bool) -> None:
         rows.append(
             {
                 "scenario": name,
+                "vision": vision,
                 "control_hz": scenario.rates.control_hz,
                 "fidelity": scenario.fidelity,
                 "real_time_factor": rtf,
