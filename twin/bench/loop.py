@@ -2,9 +2,10 @@
 its time goes, and how close it runs to the bare physics.
 
 Each scenario is built once (the fibre calibrated as in a run), warmed up, and run twice
-from reset: first as `twin run` runs it, for `real_time_factor`; then with every stage's method wrapped
-in a timing proxy, for the breakdown. The proxies live here only, so the loop itself carries
-no instrumentation; they cost a few hundred ns per call, which lands in `record_us`.
+from reset: first as `twin run` runs it, for `real_time_factor`; then with every stage's
+method wrapped in a timing proxy, for the breakdown. The proxies live here only, so the loop
+itself carries no instrumentation; they cost a few hundred ns per call, which lands in
+`record_us`. Rows for both kinds of vision (`VISION`).
 
     plant_mujoco_us_per_step  mj_step1/2 and the wrench, per physics step
     plant_field_us_per_step   the plant's field and gradient at the magnets, per physics step
