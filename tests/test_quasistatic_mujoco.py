@@ -132,3 +132,19 @@ def test_model_agrees_with_mujoco_in_the_fitted_coil_field() -> None:
 
             shape, tip, _ = _compare(plant, model, field)
             assert shape <= SHAPE_TOLERANCE and tip <= TIP_TOLERANCE
+
+
+def test_a_tilted_rig_plant_starts_at_its_own_rest() -> None:
+    """A rig scenario's plant is mounted tilted (`mismatch.base_tilt_deg`): its rest shape is
+    the model's on that tilted mount, so the settle before time 0 turns no coordinate by
+    more than 4e-5 rad (measured 1.4e-5, the model's and MuJoCo's own difference; on the
+    untilted mount's rest shape, 1.0e-4)."""
+    from twin.paths import SCENARIOS
+    from twin.scenario.parts import build_parts
+    from twin.scenario.schema import load_scenario
+
+    scenario = load_scenario(SCENARIOS / "closed_line_rig_100Hz.toml")
+    assert scenario.mismatch.base_tilt_deg != 0
+    plant = build_parts(scenario).plant  # reset: the rest shape, then the settle
+    settled = plant.data.qpos[plant._tube_qpos]
+    assert np.abs(settled - plant._rest_shape).max() < 4e-5

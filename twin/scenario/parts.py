@@ -63,7 +63,11 @@ def build_parts(scenario: Scenario) -> Parts:
     m = scenario.mismatch
     chain = build_chain(m.plant_design(design), magnet_count=scenario.magnets)
     rest = QuasiStaticModel(
-        chain, scenario.fidelity, scenario.configuration, moment_scale=m.moment_scale
+        chain,
+        scenario.fidelity,
+        scenario.configuration,
+        moment_scale=m.moment_scale,
+        base_tilt=math.radians(m.base_tilt_deg),  # the plant's own mount, tilted as built
     ).solve(uniform_field(np.zeros(3)))
     options = ModelOptions(
         scenario.fidelity,
