@@ -120,3 +120,35 @@ def test_a_diverging_filter_stops_or_restarts_as_declared(
     else:
         assert finished and loop.samples[-1].truth.time > 7.9
         assert all(s.estimate.finite for s in loop.samples)
+
+
+def test_a_believed_base_tilt_is_the_frame_of_the_fibre_the_fusion_and_the_controller() -> None:
+    """`[model] base_tilt_deg` (what `twin calibrate` fits) tilts the model's base; the fibre's
+    reconstruction, the fusion's angles and the PI's targets then share that frame. With the
+    plant's own 0.5° believed, a perfect fibre's tip is nearer the truth than with none."""
+    shipped = load_scenario(SCENARIOS / "closed_line_rig_100Hz.toml")
+    perfect = shipped.sensors.model_copy(
+        update={
+            "vision": "ideal",
+            "fbg_noise_pm": 0.0,
+            "fbg_twist_deg": 0.0,
+            "fbg_twist_rate_deg_per_mm": 0.0,
+            "fbg_curvature_transfer": 1.0,
+            "temperature_drift_K_per_s": 0.0,
+            "calibrate_fbg": False,
+        }
+    )
+    errors = {}
+    for tilt in (0.0, shipped.mismatch.base_tilt_deg):
+        model = shipped.model.model_copy(update={"base_tilt_deg": tilt})
+        loop = build_loop(shipped.model_copy(update={"sensors": perfect, "model": model}))
+        believed = loop.estimator.model.model.kin.base_rotation
+        assert np.array_equal(loop.estimator.reconstruction.base_rotation, believed)
+        assert np.array_equal(loop.estimator.base_rotation, believed)
+        assert np.array_equal(loop.controller.base_rotation, believed)
+        loop.run(0.3)
+        last = loop.samples[-1]
+        fbg = last.estimate.sources["fbg"].tip_position
+        errors[tilt] = np.linalg.norm(fbg - last.truth.tip_position)
+    # measured: 0.48 mm believing the tilt, 0.54 mm not (the rest is the fibre's 4 gratings)
+    assert errors[shipped.mismatch.base_tilt_deg] < errors[0.0] - 30e-6, errors

@@ -14,7 +14,6 @@ from twin.controller.targets import plan_targets
 from twin.estimator.angles import tip_axis
 from twin.estimator.model import ModelEstimator
 from twin.loop import SimLoop, period_steps
-from twin.model.mjcf import mount_position, mount_rotation
 from twin.quasistatic import QuasiStaticModel, uniform_field
 from twin.scenario.checks import check_closed_loop_fields, check_path_in_workspace
 from twin.scenario.fused import (
@@ -47,8 +46,7 @@ def build_closed_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     c = scenario.control
     assert isinstance(c, ClosedLoop)
     s = scenario.sensors
-    rotation = mount_rotation(scenario.configuration)
-    base = mount_position(parts.nominal, scenario.configuration)
+    base, rotation = parts.mount(scenario)
     dt = parts.plant.timestep
     control_period = control_period_of(parts, scenario)
     for key in ("fbg_rate_hz", "vision_rate_hz"):

@@ -10,7 +10,6 @@ from typing import Any
 from twin.estimator.fusion import FusionEstimator
 from twin.estimator.model import ModelEstimator
 from twin.loop import Controller, Sensor, SimLoop, effective_rate
-from twin.model.mjcf import mount_position, mount_rotation
 from twin.scenario.parts import Parts
 from twin.scenario.schema import Scenario
 from twin.sensors import FbgSensor, Fibre, ShapeReconstruction
@@ -30,12 +29,11 @@ def fibre_sensor(parts: Parts, scenario: Scenario) -> FbgSensor:
 
 
 def reconstruction_of(parts: Parts, scenario: Scenario) -> ShapeReconstruction:
-    """The fibre's shape from the base where the tube is mounted (the stage's zero)."""
+    """The fibre's shape from the base where the tube is believed mounted (the stage's
+    zero)."""
+    position, rotation = parts.mount(scenario)
     return ShapeReconstruction(
-        Fibre.from_design(parts.design),
-        parts.nominal.length,
-        mount_position(parts.nominal, scenario.configuration),
-        mount_rotation(scenario.configuration),
+        Fibre.from_design(parts.design), parts.nominal.length, position, rotation
     )
 
 
@@ -48,7 +46,7 @@ def fused_estimator(
         ModelEstimator(parts.quasi_static(scenario), parts.field_map),
         reconstruction,
         parts.nominal.segment_arcs(),
-        mount_rotation(scenario.configuration),
+        parts.mount(scenario)[1],
         f.position_noise(),
         f.angle_noise(),
         dt=control_period_of(parts, scenario),

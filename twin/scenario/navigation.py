@@ -5,7 +5,7 @@ autopilot (or a recorded rehearsal replayed) choosing the field and the stage.""
 from __future__ import annotations
 
 from twin.loop import Controller, SimLoop
-from twin.model.mjcf import STAGE_STROKE, mount_rotation
+from twin.model.mjcf import STAGE_STROKE
 from twin.navigation.autopilot import Autopilot
 from twin.navigation.replay import Recording, ReplayDriver
 from twin.navigation.route import Route, route_to
@@ -45,7 +45,7 @@ def autopilot_of(parts: Parts, scenario: Scenario) -> Autopilot:
         routes_of(parts, scenario),
         c.autopilot(scenario.contact.force_limit_N, stage_range()),
         control_period_of(parts, scenario),
-        mount_rotation(scenario.configuration),
+        parts.mount(scenario)[1],
         parts.field_map,
         parts.limits,
         scenario.stage.start_mm * 1e-3,

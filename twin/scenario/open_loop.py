@@ -13,9 +13,7 @@ from twin.controller.programme import (
 )
 from twin.controller.stage import StageSchedule
 from twin.estimator.model import ModelEstimator
-from twin.field import FieldSource
 from twin.loop import Controller, SimLoop
-from twin.model.mjcf import mount_rotation
 from twin.quasistatic import uniform_field
 from twin.scenario.checks import check_feasible, check_path_in_workspace
 from twin.scenario.parts import Parts
@@ -25,9 +23,8 @@ from twin.scenario.schema import Scenario, Schedule, Trajectory
 def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     model = parts.quasi_static(scenario)
     if isinstance(scenario.control, Trajectory):
-        rotation = mount_rotation(scenario.configuration)
-        check_path_in_workspace(scenario.control, parts.coils, rotation)
-    controller = programme(scenario, parts.nominal.length, parts.field_map, parts.limits)
+        check_path_in_workspace(scenario.control, parts.coils, parts.mount(scenario)[1])
+    controller = programme(parts, scenario)
     if isinstance(controller, FieldProgramme):  # currents beyond the limits are only scaled
         tip = model.solve(uniform_field(np.zeros(3))).magnet_positions[0]
         check_feasible(scenario, controller, tip)
@@ -45,15 +42,14 @@ def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
     )
 
 
-def programme(
-    scenario: Scenario, length: float, field_map: FieldSource, limits: np.ndarray
-) -> FieldProgramme | CurrentSchedule:
+def programme(parts: Parts, scenario: Scenario) -> FieldProgramme | CurrentSchedule:
     c = scenario.control
+    field_map, limits = parts.field_map, parts.limits
     if isinstance(c, Trajectory):
         return TrajectoryProgramme(
             c.path(),
-            mount_rotation(scenario.configuration),
-            length,
+            parts.mount(scenario)[1],
+            parts.nominal.length,
             c.B_max_mT * 1e-3,
             c.settle_s,
             field_map,
