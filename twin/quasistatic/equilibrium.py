@@ -310,8 +310,8 @@ class QuasiStaticModel:
         stored = self._factor if self._factor is not None else _NO_FACTOR
         q, values, iterations, ending, factor, has_factor = compiled.newton(
             start,
-            *self.kin.frame_arrays,
-            *self._loads(field),
+            self.kin.frame_arrays,
+            self._loads(field),
             self._bound,
             self.tolerance,
             self.max_iterations,
@@ -414,22 +414,10 @@ _NO_FACTOR = (np.empty(0, dtype=np.int64), np.empty((0, RANK)), np.empty(0), np.
 
 def _evaluated(q: np.ndarray, values: tuple) -> _State:
     """The state at `q` from `kernels._evaluate_kernel`'s values (raised if not finite)."""
-    (
-        rotation,
-        origin,
-        axis,
-        com,
-        magnet,
-        moment,
-        B,
-        dBdp,
-        energy,
-        gradient,
-        lever,
-        torque,
-        finite,
-    ) = values
-    if not finite:
+    rotation, origin, axis, com, magnet, moment, B, dBdp, energy, gradient, lever, torque, ok = (
+        values
+    )
+    if not ok:
         raise _not_finite(magnet)
     frames = Frames(rotation, origin[1:], axis, com, magnet, rotation[-1, :, 0])
     return _State(q, frames, moment, B, dBdp, energy, gradient, lever, torque)

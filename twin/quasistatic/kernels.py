@@ -439,19 +439,8 @@ SOLVED, NO_DESCENT, INDEFINITE, NOT_FINITE = 0, 1, 2, 3
 
 def _newton_kernel(
     q: np.ndarray,
-    dof_joint: np.ndarray,
-    dof_slot: np.ndarray,
-    base_rotation: np.ndarray,
-    base_position: np.ndarray,
-    reach: np.ndarray,
-    link_com: np.ndarray,
-    magnet_offset: np.ndarray,
-    stiffness: np.ndarray,
-    link_weight: np.ndarray,
-    magnet_weight: np.ndarray,
-    dipole: float,
-    links: np.ndarray,
-    table: np.ndarray,
+    arrays: tuple[Any, ...],
+    loads: tuple[Any, ...],
     bound: np.ndarray,
     tolerance: float,
     max_iterations: int,
@@ -463,16 +452,16 @@ def _newton_kernel(
     has_factor: bool,
 ) -> tuple[np.ndarray, tuple[Any, ...], int, int, tuple[np.ndarray, ...], bool]:
     """`QuasiStaticModel.solve`'s projected Newton iteration from the feasible `q`, for the
-    polynomial field, in one call: each iterate's `_evaluate_kernel`, KKT residual, ε-active
-    set, LDLᵀ step (the stored `factor` of the last solve on the first step, where it has
-    the same free set) and Armijo line search, as the Python methods do them one by one.
+    polynomial field (`arrays`, `loads`: `_evaluate_kernel`'s arguments after q), in one
+    call: each iterate's `_evaluate_kernel`, KKT residual, ε-active set, LDLᵀ step (the
+    stored `factor` of the last solve on the first step, where it has the same free set)
+    and Armijo line search, as the Python methods do them one by one.
 
-    Returns the last iterate q and its `_evaluate_kernel` values, the iterations taken, how it ended
-    (SOLVED, NO_DESCENT, INDEFINITE, NOT_FINITE) and the LDLᵀ factor (free, p, d, right)
-    stored for the next solve, with whether there is one."""
+    Returns the last iterate q and its `_evaluate_kernel` values, the iterations taken, how
+    it ended (SOLVED, NO_DESCENT, INDEFINITE, NOT_FINITE) and the LDLᵀ factor (free, p, d,
+    right) stored for the next solve, with whether there is one."""
     n = q.shape[0]
-    arrays = (dof_joint, dof_slot, base_rotation, base_position, reach, link_com, magnet_offset)
-    loads = (stiffness, link_weight, magnet_weight, dipole, links, table)
+    dof_joint, stiffness = arrays[0], loads[0]
     state = _evaluate_kernel(q, *arrays, *loads)
     if not state[12]:
         return q, state, 0, NOT_FINITE, factor, has_factor
