@@ -170,11 +170,11 @@ def stereo_row() -> dict[str, Any]:
 
 def viewer_row(speed: float | None, seconds: float = 4.0) -> dict[str, Any]:
     """The live image in the viewer's panel, the sim at `speed` × real time (None: flat
-    out; 1 is the viewer's default): images shown per wall second,
-    beside the frames the camera made in that time (the panel cannot show more) and the
-    sim's real-time factor. The scenario lasts VIEWER_DURATION_S, so that it is still
-    running when the count ends (at 4 s it ended inside the window, and the idle rest of
-    the window read as 6-8 images/s)."""
+    out; 1 is the viewer's default): images shown per wall second, beside the frames the
+    camera made in that time (the panel cannot show more) and the sim's real-time factor.
+    The scenario lasts VIEWER_DURATION_S, so that it is still running when the count ends
+    (at 4 s it ended inside the window, and the idle rest of the window read as 6-8
+    images/s)."""
     import socket
 
     from twin.viewer.app import Viewer
