@@ -236,10 +236,11 @@ def _rows(rig: dict, n: int = 10) -> list[str]:
         ),
         (lambda rows: rows[:4], "too few to fit 3 keys"),
         (lambda rows: [rows[0], *(_scale(r, 3, 6, 1000) for r in rows[1:])], "outside the"),
+        (lambda rows: [rows[0], *(_scale(r, 3, 6, 1e-3) for r in rows[1:])], "look like metres"),
         (lambda rows: [rows[0], *(_shift(r, 3, 20) for r in rows[1:])], "beyond its"),
         (lambda rows: [rows[0], *(_scale(r, 0, 3, 1000) for r in rows[1:])], "exceeds its"),
     ],
-    ids=["unknown", "missing", "nan", "text", "few", "micrometres", "frame", "milliamps"],
+    ids=["unknown", "missing", "nan", "text", "few", "micrometres", "metres", "frame", "milliamps"],
 )
 def test_bad_measurements_are_one_line_and_write_nothing(
     rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit, message: str

@@ -79,6 +79,12 @@ def _rows(n: int) -> list[str]:
     return _probe_csv(n, seed=9).splitlines()
 
 
+def _in_metres(rows: list[str]) -> list[str]:
+    """The rows with their positions written in metres under the mm header."""
+    cells = [row.split(",") for row in rows[1:]]
+    return [rows[0], *(",".join([f"{float(c) * 1e-3:g}" for c in r[:3]] + r[3:]) for r in cells)]
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [
@@ -86,8 +92,9 @@ def _rows(n: int) -> list[str]:
         ("\n".join([*_rows(80)[:5], "1,2,3,4,5,6,7,8,nan", *_rows(80)[5:]]), "not finite"),
         ("\n".join([*_rows(80)[:5], "100,2,3,4,5,6,7,8,9", *_rows(80)[5:]]), "outside the"),
         ("\n".join(_rows(40)), "needs 63 fitted rows"),
+        ("\n".join(_in_metres(_rows(80))), "look like metres"),
     ],
-    ids=["missing", "nan", "outside", "few"],
+    ids=["missing", "nan", "outside", "few", "metres"],
 )
 def test_bad_probe_files_are_one_line_and_write_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str

@@ -123,3 +123,20 @@ def read_number_table(
                 )
             values[r - 2, c] = value
     return NumberTable(data, header, values), named
+
+
+# m: positions a data file gives in mm that all lie this close together were written in
+# metres (read as mm they shrink 1000×, into the reach and workspace checks' blind spot);
+# real measurements under bending fields, or over a workspace, spread by tens of mm
+MIN_SPREAD = 1e-3
+
+
+def check_spread(path: Path, points: np.ndarray, what: str) -> None:
+    """Refuse `points` (n, 3) in m, read from the mm columns of `path`, that lie within
+    MIN_SPREAD of each other: most likely metres."""
+    spread = float(np.ptp(points, axis=0).max())
+    if len(points) > 1 and spread < MIN_SPREAD:
+        raise TwinError(
+            f"{path}: the {len(points)} {what} lie within {1e3 * spread:.3g} mm of each other "
+            "— positions must be in mm (these look like metres)"
+        )

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.datafile import read_number_table
+from twin.datafile import check_spread, read_number_table
 from twin.errors import TwinError
 from twin.field import CoilSystem, FieldSource, currents_for_field
 from twin.model.chain import Chain
@@ -70,6 +70,7 @@ def read_measurements(
         shapes[:, k] = pick(tuple(f"seg{i + 1}_{a}_mm" for a in "xyz")) * 1e-3
     arcs = chain.segment_arcs()
     _check_reach(path, tips, chain.length, base, coils, "tip")
+    check_spread(path, tips, "measured tips")
     for k, i in enumerate(segments):
         _check_reach(path, shapes[:, k], arcs[i], base, coils, f"segment {i + 1}'s end")
     if given == "currents":

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.datafile import read_number_table
+from twin.datafile import check_spread, read_number_table
 from twin.errors import TwinError
 from twin.field.calibration import MAX_DEGREE, Calibration, CalibrationPlan, fit_rows
 from twin.field.coils import CoilSystem
@@ -60,6 +60,7 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
             f"{path} row {bad + 2}: the probe at ({x:g}, {y:g}, {z:g}) mm is outside the "
             f"{coils.name} workspace — positions must be in mm in its frame, inside it"
         )
+    check_spread(path, positions, "probe positions")
     return ProbeData(
         Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], table[:, 6:] * 1e-3
     )
