@@ -17,7 +17,7 @@ import pytest
 from playwright.sync_api import Locator, Page, sync_playwright
 from test_rehearsal import artery_rehearsal
 from test_viewer_app import free_port, wait_until
-from test_viewer_browser import CHROMIUM, FLAGS, PANEL_LEFT, VIEWPORT
+from test_viewer_browser import CHROMIUM, FLAGS, PANEL_LEFT, open_viewer
 
 from twin.navigation.replay import load_recording
 from twin.paths import REPO
@@ -65,12 +65,7 @@ def test_a_rehearsal_in_the_browser(viewer: Viewer, tmp_path: Path) -> None:
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS)
         try:
-            page = browser.new_page(viewport=VIEWPORT)
-            page.goto(viewer.url)
-            page.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
-            notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
-            if notice.count():
-                notice.locator("button").click()
+            page = open_viewer(browser, viewer)
             page.get_by_text("steering by hand").wait_for(timeout=30_000)
             assert page.get_by_text("stage +1 mm (insert)", exact=False).first.is_visible()
             page.get_by_role("button", name="play", exact=True).click()

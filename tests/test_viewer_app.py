@@ -33,9 +33,10 @@ from twin.scenario.schema import load_scenario
 from twin.viewer import Session, Viewer, free_steering, from_scenario
 from twin.viewer.app import FRAME_HZ, is_loopback, url_for
 from twin.viewer.camera import MUJOCO_TO_VISER
-from twin.viewer.controls import NO_TIP_CAMERA, PLOT_SAMPLES, field_angles, field_rotation
+from twin.viewer.controls import NO_TIP_CAMERA, field_angles, field_rotation
 from twin.viewer.scene import TRACE_POINTS
 from twin.viewer.session import FREE_STEERING, FREE_WINDOW_S, shipped_scenarios
+from twin.viewer.widgets import PLOT_SAMPLES
 
 TWIN = [sys.executable, "-m", "twin.cli"]
 # The combined tube on the stage, pushed into the artery phantom.

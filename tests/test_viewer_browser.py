@@ -14,7 +14,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from playwright.sync_api import Locator, Page, sync_playwright
+from playwright.sync_api import Browser, Locator, Page, sync_playwright
 from test_viewer_app import artery_push_with_camera, drawn, free_port, wait_until
 
 from twin.paths import REPO
@@ -79,17 +79,23 @@ def phantom_pixels(image: np.ndarray) -> int:
     return int(np.count_nonzero((r > 120) & (r - g > 40) & (abs(g - b) < 25) & (g > 50)))
 
 
+def open_viewer(browser: Browser, viewer: Viewer) -> Page:
+    """A new tab on the viewer, connected, with the notice about CPU WebGL dismissed."""
+    page = browser.new_page(viewport=VIEWPORT)
+    page.goto(viewer.url)
+    page.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+    notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
+    if notice.count():
+        notice.locator("button").click()  # Chromium's CPU WebGL: expected here
+    return page
+
+
 def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path: Path) -> None:
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS)
         try:
-            page = browser.new_page(viewport=VIEWPORT)
-            page.goto(viewer.url)
-            page.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+            page = open_viewer(browser, viewer)
             wait_until(lambda: len(viewer.server.get_clients()) == 1, what="the tab connected")
-            notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
-            if notice.count():
-                notice.locator("button").click()  # Chromium's CPU WebGL: expected here
 
             # The mouse alone: drag the tilt slider's thumb a quarter of the way (45°).
             before = viewer.snapshot.truth.tip_position
@@ -158,9 +164,7 @@ def test_a_browser_steers_the_tip_and_tabs_come_and_go(viewer: Viewer, tmp_path:
             assert bodies.batched_positions.shape[0] == 2 * 9 + 1 + 2
 
             # A second tab sees the same sim; closing the first disturbs neither.
-            second = browser.new_page(viewport=VIEWPORT)
-            second.goto(viewer.url)
-            second.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+            second = open_viewer(browser, viewer)
             wait_until(lambda: len(viewer.server.get_clients()) == 2, what="two tabs")
             page.close()
             wait_until(lambda: len(viewer.server.get_clients()) == 1, what="one tab left")

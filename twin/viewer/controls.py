@@ -36,7 +36,7 @@ from twin.viewer.session import (
     free_steering,
     from_scenario,
 )
-from twin.viewer.widgets import plot, set_value
+from twin.viewer.widgets import plot, plotted, set_value
 
 if TYPE_CHECKING:
     from twin.viewer.app import Snapshot, Viewer
@@ -48,7 +48,6 @@ CONFIGURATION_LABELS: dict[str, Configuration] = {
     "horizontal 45°": "horizontal45",
 }
 MAX_FIELD_MT = 55.0  # one pair's most at the centre (paper III-B)
-PLOT_SAMPLES = 300
 HANDLE_POSITION = (0.05, 0.035, -0.03)  # low and right in the first view, clear of the tube
 HANDLE_SCALE = 0.03
 TIP_CAMERA_SIZE = (120, 160)  # the placeholder's, until a tip camera's first frame
@@ -279,8 +278,7 @@ class Controls:
         self.sample.max = max(snap.count - 1, 1)
         if not snap.scrubbed:
             set_value(self.sample, max(snap.count - 1, 0))
-        # The latest PLOT_SAMPLES of the view (free steering: of its window of the record).
-        recorded = list(snap.samples[max(snap.count - PLOT_SAMPLES, 0) : snap.count])
+        recorded = plotted(snap)  # free steering: of its window of the record
         if len(recorded) < 2:
             return
         t = np.array([s.truth.time for s in recorded])

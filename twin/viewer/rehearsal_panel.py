@@ -26,7 +26,7 @@ from twin.navigation.steering import LEAD_LIMIT
 from twin.phantoms.library import shipped
 from twin.scenario.schema import STAGE_HALF_STROKE_MM, Navigation
 from twin.viewer.rehearsal import MAX_FIELD, RehearsalView, phantom_scenario
-from twin.viewer.widgets import plot, set_value
+from twin.viewer.widgets import plot, plotted, set_value
 
 if TYPE_CHECKING:
     from twin.viewer.app import Snapshot, Viewer
@@ -38,7 +38,6 @@ FIELD_STEP = 2e-3  # T
 STAGE_STEP = 1e-3  # m
 SPEED_STEP = 1e-3  # m/s
 MAX_SPEED_MM_S = 10.0
-PLOT_SAMPLES = 300
 PENDING = (200, 200, 200)
 STEERED_FOR = (255, 150, 30)
 REACHED = (40, 200, 70)
@@ -95,37 +94,14 @@ class RehearsalPanel:
             self.target = gui.add_dropdown("target", ("-",))
             self.pilot = gui.add_button(TO_AUTOPILOT)
             self.mode = gui.add_markdown("")
-            self.theta_y = gui.add_slider(
-                "field θ_y (deg)",
-                min=-_deg(LEAD_LIMIT),
-                max=_deg(LEAD_LIMIT),
-                step=0.5,
-                initial_value=0.0,
-            )
-            self.theta_z = gui.add_slider(
-                "field θ_z (deg)",
-                min=-_deg(LEAD_LIMIT),
-                max=_deg(LEAD_LIMIT),
-                step=0.5,
-                initial_value=0.0,
-            )
+            lead = math.degrees(LEAD_LIMIT)
+            self.theta_y = _centred_slider(gui, "field θ_y (deg)", lead)
+            self.theta_z = _centred_slider(gui, "field θ_z (deg)", lead)
             self.magnitude = gui.add_slider(
                 "field |B| (mT)", min=0.0, max=MAX_FIELD * 1e3, step=0.5, initial_value=30.0
             )
-            self.stage = gui.add_slider(
-                "stage p (mm)",
-                min=-STAGE_HALF_STROKE_MM,
-                max=STAGE_HALF_STROKE_MM,
-                step=0.5,
-                initial_value=0.0,
-            )
-            self.speed = gui.add_slider(
-                "stage speed (mm/s)",
-                min=-MAX_SPEED_MM_S,
-                max=MAX_SPEED_MM_S,
-                step=0.5,
-                initial_value=0.0,
-            )
+            self.stage = _centred_slider(gui, "stage p (mm)", STAGE_HALF_STROKE_MM)
+            self.speed = _centred_slider(gui, "stage speed (mm/s)", MAX_SPEED_MM_S)
             self.force = gui.add_html("")
             self.progress = gui.add_markdown("")
             gui.add_markdown(KEY_HELP)
@@ -167,7 +143,9 @@ class RehearsalPanel:
         @self.theta_z.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
-                self._steer(angles=(_rad(self.theta_y.value), _rad(self.theta_z.value)))
+                self._steer(
+                    angles=(math.radians(self.theta_y.value), math.radians(self.theta_z.value))
+                )
 
         @self.magnitude.on_update
         def _(event: viser.GuiEvent) -> None:
@@ -251,8 +229,8 @@ class RehearsalPanel:
     # What a person sees (the GUI thread, at GUI_HZ).
 
     def show_steering(self, s: Steering) -> None:
-        set_value(self.theta_y, round(_deg(s.angles[0]), 1))
-        set_value(self.theta_z, round(_deg(s.angles[1]), 1))
+        set_value(self.theta_y, round(math.degrees(s.angles[0]), 1))
+        set_value(self.theta_z, round(math.degrees(s.angles[1]), 1))
         set_value(self.magnitude, round(s.field * 1e3, 1))
         set_value(self.stage, round(s.stage * 1e3, 1))
         set_value(self.speed, round(s.stage_speed * 1e3, 1))
@@ -337,7 +315,7 @@ class RehearsalPanel:
         self.progress.content = "\n\n".join(lines)
 
     def _plot(self, snap: Snapshot, limit: float) -> None:
-        recorded = list(snap.samples[max(snap.count - PLOT_SAMPLES, 0) : snap.count])
+        recorded = plotted(snap)
         if len(recorded) < 2:
             return
         rehearsal = snap.session.rehearsal
@@ -381,9 +359,6 @@ def force_html(force: float, limit: float) -> str:
     )
 
 
-def _deg(rad: float) -> float:
-    return math.degrees(rad)
-
-
-def _rad(deg: float) -> float:
-    return math.radians(deg)
+def _centred_slider(gui: viser.GuiApi, label: str, half: float) -> viser.GuiSliderHandle[float]:
+    """A slider over ±`half`, in steps of 0.5, at 0."""
+    return gui.add_slider(label, min=-half, max=half, step=0.5, initial_value=0.0)

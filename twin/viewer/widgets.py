@@ -2,14 +2,24 @@
 
 from __future__ import annotations
 
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 import viser
 from viser import uplot
 
+if TYPE_CHECKING:
+    from twin.loop import Sample
+    from twin.viewer.app import Snapshot
+
 T = TypeVar("T")
 AXIS_COLOURS = ("#d9534f", "#3c9d3c", "#3b6fd8")
+PLOT_SAMPLES = 300  # the samples a plot shows, the latest
+
+
+def plotted(snap: Snapshot) -> list[Sample]:
+    """The snapshot's latest PLOT_SAMPLES samples, as the plots draw them."""
+    return list(snap.samples[max(snap.count - PLOT_SAMPLES, 0) : snap.count])
 
 
 def set_value(handle: viser.GuiInputHandle[T], value: T) -> None:
