@@ -1,5 +1,6 @@
 """`twin calibrate`: the model's stiffness scale, moment scale and base tilt fitted to
-measurements made on a rig with a hidden mismatch.
+measurements made on a rig with a hidden mismatch; and, optionally, the magnets' offset and
+the fibre's twist, on a rig that has those too.
 
 The rig is the MuJoCo plant (`build_parts` with the scenario's `[mismatch]`: E ×1.25, dipole
 ×0.7, mount tilted 0.5°), settled under each held set of currents (~0.2 s of wall time per
@@ -19,13 +20,21 @@ import numpy as np
 import pytest
 
 from twin.calibration.fit import Predictor, Setup
-from twin.calibration.measurements import CURRENTS, FIELDS, TIP, read_measurements
+from twin.calibration.measurements import (
+    CURRENTS,
+    FIELDS,
+    TIP,
+    grating_columns,
+    read_measurements,
+)
 from twin.cli import run_cli
 from twin.model.mjcf import mount_position
+from twin.scenario.fused import fibre_sensor, reconstruction_of
 from twin.scenario.model import ModelParameters, model_chain
 from twin.scenario.parts import build_parts
 from twin.scenario.run import prepare
 from twin.scenario.schema import load_scenario
+from twin.sensors import Fibre
 
 TRUTH = {"stiffness_scale": 1.25, "moment_scale": 0.7, "base_tilt_deg": 0.5}
 NOISE = 0.3e-3  # m, per coordinate
@@ -44,10 +53,36 @@ stiffness_scale = {TRUTH["stiffness_scale"]}
 moment_scale = {TRUTH["moment_scale"]}
 base_tilt_deg = {TRUTH["base_tilt_deg"]}
 """
+# The rig of the optional keys: its magnets sit 2 mm beyond their seat, its fibre is rolled
+# 15° in the channel, and each pose comes with the fibre's reading (1 pm of noise).
+OPTIONAL_TRUTH = {**TRUTH, "magnet_offset_mm": 2.0, "fibre_twist_deg": 15.0}
+OPTIONAL_SCENARIO = f"""name = "rig"
+configuration = "horizontal"
+magnets = 3
+duration_s = 10
+
+[control]  # [sensors] belongs to a closed loop
+kind = "closed_loop"
+shape = "line"
+amplitude_mm = 2
+period_s = 4
+kp_Nm_per_rad_s = 2.5e-3
+ki_Nm_per_rad_s2 = 1.2e-3
+
+[mismatch]
+stiffness_scale = {TRUTH["stiffness_scale"]}
+moment_scale = {TRUTH["moment_scale"]}
+base_tilt_deg = {TRUTH["base_tilt_deg"]}
+magnet_offset_mm = {OPTIONAL_TRUTH["magnet_offset_mm"]}
+
+[sensors]
+vision = "ideal"
+fbg_twist_deg = {OPTIONAL_TRUTH["fibre_twist_deg"]}
+"""
 
 
-def _settle(plant, currents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The plant's tip and segment ends at rest under held currents (from the last shape)."""
+def _settle(plant, currents: np.ndarray):
+    """The plant's state at rest under held currents (from the last shape)."""
     plant.set_currents(currents)
     for steps in range(50, 4001, 50):
         for _ in range(50):
@@ -56,25 +91,33 @@ def _settle(plant, currents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             break
     else:
         raise AssertionError("the plant did not come to rest")
-    state = plant.state()
-    return state.tip_position, state.segment_positions
+    return plant.state()
 
 
-def _csv(currents: np.ndarray, tips: np.ndarray, shapes: np.ndarray | None) -> str:
+def _csv(
+    currents: np.ndarray,
+    tips: np.ndarray,
+    shapes: np.ndarray | None,
+    wavelengths: np.ndarray | None = None,
+    fibre: Fibre | None = None,
+) -> str:
     header = [*CURRENTS, *TIP]
     columns = [currents, 1e3 * tips]
     if shapes is not None:
         header += [f"seg{i + 1}_{a}_mm" for i in range(shapes.shape[1]) for a in "xyz"]
         columns.append(1e3 * shapes.reshape(len(shapes), -1))
+    if wavelengths is not None and fibre is not None:
+        header += grating_columns(fibre)
+        columns.append(1e9 * wavelengths.reshape(len(wavelengths), -1))
     table = np.hstack(columns)
     return "\n".join([",".join(header), *(",".join(f"{v:.6f}" for v in row) for row in table)])
 
 
-@pytest.fixture(scope="module")
-def rig(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    folder = tmp_path_factory.mktemp("rig")
+def _make_rig(folder: Path, text: str, with_fibre: bool) -> dict:
+    """Measurements of the plant of scenario `text` under a seeded set of fields: the fit
+    rows (with shape points, and the fibre's reading if `with_fibre`) and held-out tips."""
     scenario_path = folder / "rig.toml"
-    scenario_path.write_text(SCENARIO)
+    scenario_path.write_text(text)
     scenario = load_scenario(scenario_path)
     parts = build_parts(scenario)
     rng = np.random.default_rng(11)
@@ -85,12 +128,23 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> dict:
     beta = parts.field_map.unit_field(np.zeros((1, 3)))[0]
     currents = np.linalg.solve(beta, fields.T).T  # these fields at the workspace centre
     settled = [_settle(parts.plant, c) for c in currents]
-    tips = np.array([t for t, _ in settled]) + rng.normal(0, NOISE, (n, 3))
-    shapes = np.array([s for _, s in settled])
+    tips = np.array([s.tip_position for s in settled]) + rng.normal(0, NOISE, (n, 3))
+    shapes = np.array([s.segment_positions for s in settled])
     shapes = shapes + rng.normal(0, NOISE, shapes.shape)
+    fbg = fibre_sensor(parts, scenario)
+    wavelengths = np.array([fbg.measure(s).wavelengths for s in settled]) if with_fibre else None
     fit = slice(0, FIT_ROWS)
     csv = folder / "measurements.csv"
-    csv.write_text(_csv(currents[fit], tips[fit], shapes[fit]))
+    fibre = Fibre.from_design(parts.design)
+    csv.write_text(
+        _csv(
+            currents[fit],
+            tips[fit],
+            shapes[fit],
+            None if wavelengths is None else wavelengths[fit],
+            fibre,
+        )
+    )
     return {
         "folder": folder,
         "scenario": scenario_path,
@@ -99,6 +153,11 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> dict:
         "held_out": (currents[FIT_ROWS:], tips[FIT_ROWS:]),
         "rows": (currents, tips, shapes),
     }
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    return _make_rig(tmp_path_factory.mktemp("rig"), SCENARIO, with_fibre=False)
 
 
 @pytest.fixture(scope="module")
@@ -137,8 +196,6 @@ def test_the_outputs_are_written_whole(calibrated: dict) -> None:
 
 
 def test_the_calibrated_model_predicts_held_out_fields(rig: dict, calibrated: dict) -> None:
-    parts = rig["parts"]
-    scenario = load_scenario(rig["scenario"])
     currents, tips = rig["held_out"]
     p = calibrated["doc"]["parameters"]
     fitted = ModelParameters(
@@ -146,20 +203,28 @@ def test_the_calibrated_model_predicts_held_out_fields(rig: dict, calibrated: di
         p["moment_scale"]["value"],
         math.radians(p["base_tilt_deg"]["value"]),
     )
-    setup = Setup(parts.design, 3, scenario.fidelity, scenario.configuration, parts.field_map)
-    chain = model_chain(parts.design, 3, ModelParameters())
     held = rig["folder"] / "held_out.csv"
     held.write_text(_csv(currents, tips, None))
-    m = read_measurements(held, chain, chain_base(chain, scenario), parts.coils, parts.field_map)
+    m = _measurements(rig, held)
     errors = {}
     for name, parameters in (("before", ModelParameters()), ("after", fitted)):
-        errors[name] = Predictor(setup, m)(parameters).tip_errors(m).mean()
+        errors[name] = Predictor(_setup(rig), m)(parameters).tip_errors(m).mean()
     print({k: 1e3 * v for k, v in errors.items()})
     assert errors["after"] < errors["before"] / 5
 
 
-def chain_base(chain, scenario) -> np.ndarray:
-    return mount_position(chain, scenario.configuration)
+def _setup(rig: dict) -> Setup:
+    parts, scenario = rig["parts"], load_scenario(rig["scenario"])
+    return Setup(parts.design, 3, scenario.fidelity, scenario.configuration, parts.field_map)
+
+
+def _measurements(rig: dict, path: Path):
+    """The file at `path` read against the rig's design, as `twin calibrate` reads it."""
+    parts, scenario = rig["parts"], load_scenario(rig["scenario"])
+    chain = model_chain(parts.design, 3, ModelParameters())
+    base = mount_position(chain, scenario.configuration)
+    fibre = Fibre.from_design(parts.design)
+    return read_measurements(path, chain, fibre, base, parts.coils, parts.field_map)
 
 
 def test_the_calibrated_scenario_runs_with_the_fitted_model(calibrated: dict) -> None:
@@ -184,7 +249,6 @@ def test_the_calibrated_scenario_runs_with_the_fitted_model(calibrated: dict) ->
 
 def test_fields_at_the_tip_are_read_as_the_currents_that_make_them(rig: dict) -> None:
     parts = rig["parts"]
-    scenario = load_scenario(rig["scenario"])
     currents, tips, _ = rig["rows"]
     fields = np.array(
         [
@@ -196,8 +260,7 @@ def test_fields_at_the_tip_are_read_as_the_currents_that_make_them(rig: dict) ->
     table = np.hstack([1e3 * fields, 1e3 * tips])
     header = ",".join([*FIELDS, *TIP])
     path.write_text(header + "\n" + "\n".join(",".join(f"{v:.9f}" for v in r) for r in table))
-    chain = model_chain(parts.design, 3, ModelParameters())
-    m = read_measurements(path, chain, chain_base(chain, scenario), parts.coils, parts.field_map)
+    m = _measurements(rig, path)
     assert m.given == "fields" and np.allclose(m.currents, currents, rtol=1e-6, atol=1e-6)
 
 
@@ -271,3 +334,92 @@ def _shift(row: str, column: int, mm: float) -> str:
     cells = row.split(",")
     cells[column] = f"{float(cells[column]) + mm:g}"
     return ",".join(cells)
+
+
+@pytest.fixture(scope="module")
+def optional(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """All five keys fitted to the rig with the magnets offset and the fibre twisted."""
+    rig = _make_rig(tmp_path_factory.mktemp("optional"), OPTIONAL_SCENARIO, with_fibre=True)
+    out = rig["folder"] / "calibrated"
+    args = ["calibrate", str(rig["csv"]), "--scenario", str(rig["scenario"]), "--out", str(out)]
+    assert run_cli([*args, "--fit", ",".join(OPTIONAL_TRUTH)]) == 0
+    return {**rig, "out": out, "doc": json.loads((out / "calibration.json").read_text())}
+
+
+def test_the_fit_recovers_the_magnets_offset_and_the_fibres_twist(optional: dict) -> None:
+    doc = optional["doc"]
+    p = doc["parameters"]
+    print({key: (p[key]["value"], p[key]["sigma"]) for key in OPTIONAL_TRUTH}, doc["fit_seconds"])
+    for key in ("stiffness_scale", "moment_scale"):
+        assert abs(p[key]["value"] / OPTIONAL_TRUTH[key] - 1) < 0.03, key
+    assert abs(p["base_tilt_deg"]["value"] - OPTIONAL_TRUTH["base_tilt_deg"]) < 0.1
+    # The magnets' weight (0.24 g) is the offset's only lever: known to ~1 mm from these rows
+    assert p["magnet_offset_mm"]["sigma"] < 1.5
+    for key in ("stiffness_scale", "moment_scale", "base_tilt_deg", "magnet_offset_mm"):
+        assert abs(p[key]["value"] - OPTIONAL_TRUTH[key]) < 4 * p[key]["sigma"], key
+    # The twist's σ (~0.1°) is the noise's alone; the reconstruction's own error (~0.2 mm at
+    # the tip, linear κ between the stations) biases the roll by more
+    assert abs(p["fibre_twist_deg"]["value"] - OPTIONAL_TRUTH["fibre_twist_deg"]) < 1.0
+    fibre = doc["fibre_tip_error_mm"]  # the untwisted fibre's tip is off by its roll
+    # what is left is the reconstruction's own error on these bends (4 stations, 16 mm of
+    # tip travel): the fibre rolled by the true twist does no better
+    m = _measurements(optional, optional["csv"])
+    truth = Predictor(_setup(optional), m, fibre=True)(
+        ModelParameters(1.25, 0.7, math.radians(0.5), 2e-3, math.radians(15.0))
+    )
+    errors = truth.fibre_tip_errors(m)
+    at_truth = 1e3 * np.sqrt(np.mean(errors**2))
+    print(fibre, at_truth, doc["tip_error_mm"])
+    assert fibre["rms_after"] <= at_truth < fibre["rms_before"] / 3
+    assert doc["tip_error_mm"]["rms_after"] < 0.7
+
+
+def test_the_calibrated_scenario_carries_the_offset_and_the_twist(optional: dict) -> None:
+    p = optional["doc"]["parameters"]
+    scenario = load_scenario(optional["out"] / "calibrated_scenario.toml")
+    parts = build_parts(scenario)
+    seated = model_chain(parts.design, 3, ModelParameters()).magnet_centres()
+    shift = parts.nominal.magnet_centres() - seated
+    assert np.allclose(shift, 1e-3 * p["magnet_offset_mm"]["value"], atol=1e-12)
+    plant_shift = parts.plant.chain.magnet_centres() - seated  # the rig's own, kept
+    assert np.allclose(plant_shift, 1e-3 * OPTIONAL_TRUTH["magnet_offset_mm"], atol=1e-12)
+    twist = reconstruction_of(parts, scenario).calibration.twist_offset
+    assert twist == pytest.approx(math.radians(p["fibre_twist_deg"]["value"]), abs=1e-12)
+
+
+def test_the_twist_is_not_fitted_without_the_fibres_reading(
+    rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out = _bad(rig, rig["csv"].read_text(), tmp_path, "--fit", "fibre_twist_deg")
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "no fibre reading" in err and "\n" not in err
+    assert not out.exists()
+
+
+def _grating(row: str, column: int, factor: float) -> str:
+    cells = row.split(",")
+    cells[column] = f"{float(cells[column]) * factor:g}"
+    return ",".join(cells)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda rows: [",".join(r.split(",")[:-1]) for r in rows], "missing column fbg"),
+        (
+            lambda rows: [rows[0].replace("fbg1_core0_nm", "fbg9_core0_nm"), *rows[1:]],
+            "names no grating",
+        ),
+        (lambda rows: [rows[0], *(_grating(r, -1, 1e-9) for r in rows[1:])], "must be in nm"),
+    ],
+    ids=["missing", "no-such-grating", "metres"],
+)
+def test_bad_fibre_readings_are_one_line_and_write_nothing(
+    optional: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit, message: str
+) -> None:
+    rows = optional["csv"].read_text().splitlines()[:11]
+    code, out = _bad(optional, "\n".join(edit(rows)) + "\n", tmp_path)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith("error: ") and "\n" not in err
+    assert message in err, err
+    assert not out.exists()

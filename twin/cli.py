@@ -136,10 +136,14 @@ def calibrate(
     out: Annotated[Path, typer.Option(help="Output folder (written whole, or not at all).")],
     fit: Annotated[
         str,
-        typer.Option(help="Keys to fit, comma-separated."),
+        typer.Option(
+            help="Keys to fit, comma-separated; also magnet_offset_mm and fibre_twist_deg "
+            "(from the fibre's wavelengths in the file)."
+        ),
     ] = "stiffness_scale,moment_scale,base_tilt_deg",
 ) -> None:
-    """Fit the twin's model (stiffness, moment, base tilt) to measured tips and shapes."""
+    """Fit the twin's model (stiffness, moment, base tilt; optionally the magnets' offset and
+    the fibre's twist) to measured tips, shapes and fibre readings."""
     import math
 
     from twin.calibration.fit import key_value

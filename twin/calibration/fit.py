@@ -1,12 +1,14 @@
 """Fitting the twin's model to measured tips and shapes: scipy least squares on the
 quasi-static model (the estimator's own, `twin.scenario.model.build_model`).
 
-The parameters are those of a scenario's `[model]` section: the bending-stiffness scale (on
-E, Eq. 6 being linear in it), the dipole-moment scale and the base tilt about world y (the
-plant's `base_tilt`, through the one `tilted_mount`). The magnet offset and the fibre twist
-are not fitted: the first would need the chain's magnet stack rebuilt per evaluation for a
-sub-millimetre effect that the tilt and stiffness largely absorb, the second is the FBG
-reconstruction's, which the tip and shape residuals here do not see.
+The parameters are those of a scenario's `[model]` section: by default the bending-stiffness
+scale (on E, Eq. 6 being linear in it), the dipole-moment scale and the base tilt about world
+y (the plant's `base_tilt`, through the one `tilted_mount`); optionally the magnet stack's
+offset along the tube and the fibre's twist in its channel. The offset moves the magnets'
+weight along the tube, so it acts through gravity alone (a tip moment m·g·δ that no field
+scales). The twist is the FBG reconstruction's: fitting it compares the fibre's shapes,
+reconstructed from the wavelengths measured in each pose, with the measured tip and shape
+points (the paper's registration of the FBG to vision, IV-B-1) — residuals added only then.
 
 Why the parameters separate: under a uniform field alone only μ/k shapes the tube (the
 torque balance k·θ = μ × B), so the stiffness and moment scales are told apart by gravity,
@@ -29,23 +31,35 @@ from twin.design import Design
 from twin.errors import TwinError
 from twin.estimator.model import solver_field
 from twin.field import FieldSource
-from twin.model.chain import Fidelity
+from twin.model.chain import Chain, Fidelity
 from twin.model.mjcf import Configuration
 from twin.quasistatic import Field
-from twin.scenario.model import ModelParameters, build_model, model_chain
+from twin.scenario.model import ModelParameters, build_model, model_chain, mount_frame
+from twin.sensors import Calibration, Fibre, ShapeReconstruction
 
-KEYS = ("stiffness_scale", "moment_scale", "base_tilt_deg")
+
+@dataclass(frozen=True)
+class Key:
+    """A fitted `[model]` key: the `ModelParameters` field it sets (SI), its unit in the
+    key's name per SI unit, bounds (SI: the scenario's own on the scales) and typical size
+    (least squares' x_scale)."""
+
+    field: str
+    unit: float
+    bounds: tuple[float, float]
+    size: float
+
+
+KEYS = {
+    "stiffness_scale": Key("stiffness_scale", 1.0, (0.05, 10.0), 1.0),
+    "moment_scale": Key("moment_scale", 1.0, (0.05, 10.0), 1.0),
+    "base_tilt_deg": Key("base_tilt", math.degrees(1.0), (-0.5, 0.5), math.radians(1.0)),
+    "magnet_offset_mm": Key("magnet_offset", 1e3, (-5e-3, 5e-3), 1e-3),
+    "fibre_twist_deg": Key("fibre_twist", math.degrees(1.0), (-math.pi, math.pi), 0.1),
+}
 # Each row's three tip coordinates come from one bend and so are strongly correlated: two
 # rows per fitted key keeps the problem overdetermined in the sense that matters.
 MIN_ROWS_PER_KEY = 2
-# Bounds in fit units (scales; the tilt in rad): the scenario's own bounds on the scales.
-BOUNDS = {
-    "stiffness_scale": (0.05, 10.0),
-    "moment_scale": (0.05, 10.0),
-    "base_tilt_deg": (-0.5, 0.5),
-}
-# Typical sizes in fit units (least squares' x_scale): a scale of order 1, a tilt of ~1°.
-SIZES = {"stiffness_scale": 1.0, "moment_scale": 1.0, "base_tilt_deg": math.radians(1.0)}
 # Relative finite-difference step: far above the solver's tolerance (1e-10 rad on the KKT
 # residual, ~1e-11 m at the tip), far below the parameters' uncertainty.
 DIFF_STEP = 1e-5
@@ -68,9 +82,22 @@ class Prediction:
     tips: np.ndarray  # (n, 3) m
     shapes: np.ndarray  # (n, k, 3) m, at the measured segments
     converged: np.ndarray  # (n,) bool
+    # (n, k + 1, 3) m, the fibre's reconstruction at the measured segments, then the tip:
+    # only where the fibre's twist is fitted
+    fibre: np.ndarray | None = None
 
     def tip_errors(self, m: Measurements) -> np.ndarray:
         return np.linalg.norm(self.tips - m.tips, axis=1)
+
+    def fibre_tip_errors(self, m: Measurements) -> np.ndarray | None:
+        return None if self.fibre is None else np.linalg.norm(self.fibre[:, -1] - m.tips, axis=1)
+
+    def residual(self, m: Measurements) -> np.ndarray:
+        """What the fit minimises: every predicted point minus the measured one (m)."""
+        parts = [self.tips - m.tips, self.shapes - m.shapes]
+        if self.fibre is not None:
+            parts.append(self.fibre - np.concatenate([m.shapes, m.tips[:, None]], axis=1))
+        return np.concatenate([part.ravel() for part in parts])
 
     def shape_errors(self, m: Measurements) -> np.ndarray:
         """(n,) mean distance over the measured segment ends (the paper's Δd); NaN if none."""
@@ -97,13 +124,15 @@ class Fit:
 class Predictor:
     """The model's tips and shapes at given parameters, each row warm-started from its own
     last solution: between evaluations the parameters move a little, so do the shapes, and
-    a warm solve takes 1–3 Newton iterations instead of 3–6."""
+    a warm solve takes 1–3 Newton iterations instead of 3–6. With `fibre`, also the fibre's
+    shapes reconstructed from the measured wavelengths."""
 
-    def __init__(self, setup: Setup, m: Measurements) -> None:
+    def __init__(self, setup: Setup, m: Measurements, fibre: bool = False) -> None:
         self.setup = setup
         self.segments = m.segments
         self.fields: list[Field] = [solver_field(setup.field_map, c) for c in m.currents]
         self.warm: list[np.ndarray | None] = [None] * m.rows
+        self.wavelengths = m.wavelengths if fibre else None
         self.evaluations = 0
 
     def __call__(self, parameters: ModelParameters) -> Prediction:
@@ -120,8 +149,22 @@ class Predictor:
         self.evaluations += 1
         n = len(self.fields)
         return Prediction(
-            np.array(tips), np.array(shapes).reshape(n, len(self.segments), 3), np.array(converged)
+            np.array(tips),
+            np.array(shapes).reshape(n, len(self.segments), 3),
+            np.array(converged),
+            None if self.wavelengths is None else self._fibre(chain, parameters, self.wavelengths),
         )
+
+    def _fibre(
+        self, chain: Chain, parameters: ModelParameters, wavelengths: np.ndarray
+    ) -> np.ndarray:
+        """The reconstruction from the base where the model has it, rolled by the twist."""
+        s = self.setup
+        base = mount_frame(s.configuration, chain.length, parameters.base_tilt)
+        reconstruction = ShapeReconstruction(Fibre.from_design(s.design), chain.length, *base)
+        arcs = np.append(chain.segment_arcs()[self.segments], chain.length)
+        twist = Calibration(twist_offset=parameters.fibre_twist)
+        return reconstruction.positions_at(wavelengths, arcs, twist)
 
 
 def check_keys(keys: tuple[str, ...], rows: int, source: str) -> None:
@@ -143,26 +186,32 @@ def check_keys(keys: tuple[str, ...], rows: int, source: str) -> None:
 def calibrate(setup: Setup, m: Measurements, start: ModelParameters, keys: tuple[str, ...]) -> Fit:
     """Least-squares fit of `keys` from `start` (the keys not fitted stay at `start`)."""
     check_keys(keys, m.rows, str(m.source))
+    fibre = "fibre_twist_deg" in keys
+    if fibre and m.wavelengths is None:
+        raise TwinError(
+            f"{m.source} has no fibre reading, which fitting fibre_twist_deg needs — add the "
+            "gratings' wavelengths of each pose (fbg<k>_core<c>_nm), or leave it out of --fit"
+        )
     began = time.perf_counter()
-    predictor = Predictor(setup, m)
+    predictor = Predictor(setup, m, fibre)
 
     def parameters(x: np.ndarray) -> ModelParameters:
-        values = dict(zip(keys, x.tolist(), strict=True))
-        if "base_tilt_deg" in values:
-            values["base_tilt"] = values.pop("base_tilt_deg")
-        return replace(start, **values)
+        values = zip(keys, x.tolist(), strict=True)
+        return replace(start, **{KEYS[key].field: value for key, value in values})
 
     def residual(x: np.ndarray) -> np.ndarray:
-        p = predictor(parameters(x))
-        return np.concatenate([(p.tips - m.tips).ravel(), (p.shapes - m.shapes).ravel()])
+        return predictor(parameters(x)).residual(m)
 
     before = predictor(start)
-    x0 = np.array([_value(start, key) for key in keys])
-    low, high = (np.array([BOUNDS[key][i] for key in keys]) for i in (0, 1))
-    if np.any(x0 <= low) or np.any(x0 >= high):
+    x0 = np.array([getattr(start, KEYS[key].field) for key in keys])
+    low, high = (np.array([KEYS[key].bounds[i] for key in keys]) for i in (0, 1))
+    outside = [key for key, x, a, b in zip(keys, x0, low, high, strict=True) if not a < x < b]
+    if outside:
+        key = outside[0]
+        a, b = (bound * KEYS[key].unit for bound in KEYS[key].bounds)
         raise TwinError(
-            f"the scenario's [model] start {dict(zip(keys, x0.tolist(), strict=True))} is "
-            "outside the calibration's bounds — start from the design's values"
+            f"the scenario's [model] {key} = {key_value(start, key):g} is outside the "
+            f"calibration's bounds ({a:g}, {b:g}) — start from the design's values"
         )
     solution = least_squares(
         residual,
@@ -170,7 +219,7 @@ def calibrate(setup: Setup, m: Measurements, start: ModelParameters, keys: tuple
         jac="2-point",
         diff_step=DIFF_STEP,
         bounds=(low, high),
-        x_scale=np.array([SIZES[key] for key in keys]),
+        x_scale=np.array([KEYS[key].size for key in keys]),
         method="trf",
     )
     J = solution.jac
@@ -195,12 +244,11 @@ def calibrate(setup: Setup, m: Measurements, start: ModelParameters, keys: tuple
     sd = np.sqrt(np.diag(covariance))
     fitted = parameters(solution.x)
     after = predictor(fitted)
-    units = [math.degrees(1.0) if key == "base_tilt_deg" else 1.0 for key in keys]
     return Fit(
         keys=keys,
         start=start,
         parameters=fitted,
-        sigma={key: float(s * u) for key, s, u in zip(keys, sd, units, strict=True)},
+        sigma={key: float(s * KEYS[key].unit) for key, s in zip(keys, sd, strict=True)},
         correlation=covariance / np.outer(sd, sd),
         condition=condition,
         before=before,
@@ -211,10 +259,6 @@ def calibrate(setup: Setup, m: Measurements, start: ModelParameters, keys: tuple
     )
 
 
-def _value(p: ModelParameters, key: str) -> float:
-    return p.base_tilt if key == "base_tilt_deg" else float(getattr(p, key))
-
-
 def key_value(p: ModelParameters, key: str) -> float:
-    """A parameter in its key's unit (scales; degrees)."""
-    return math.degrees(p.base_tilt) if key == "base_tilt_deg" else float(getattr(p, key))
+    """A parameter in its key's unit (scales; degrees; mm)."""
+    return float(getattr(p, KEYS[key].field)) * KEYS[key].unit

@@ -7,9 +7,14 @@ Layout: a header row, then one row per held field. Columns, in any order:
                                        through the inverse field map, as a field schedule is)
   seg<i>_x_mm, seg<i>_y_mm, seg<i>_z_mm  optional: segment i's end point (i = 1..N, arc i·L/N,
                                        the points the paper's Δd averages), for any subset of i
+  fbg<k>_core<c>_nm                    optional: the fibre's reading in the same pose, every
+                                       grating's wavelength (station k = 1..K from the base,
+                                       core c = 0 the centre, then the design's outer cores);
+                                       needed to fit the fibre's twist
 Lines starting with '#' are comments. Every way a file can be wrong is one TwinError line
 naming the row or column and the fix; the checks of "units that cannot be right" compare
-positions with the workspace and the tube's reach, and currents with the coils' limits.
+positions with the workspace and the tube's reach, currents with the coils' limits, and
+wavelengths with each station's band.
 """
 
 from __future__ import annotations
@@ -25,11 +30,14 @@ from twin.datafile import check_spread, read_number_table
 from twin.errors import TwinError
 from twin.field import CoilSystem, FieldSource, currents_for_field
 from twin.model.chain import Chain
+from twin.sensors import Fibre
+from twin.sensors.fbg import BRAGG_SPACING
 
 TIP = ("tip_x_mm", "tip_y_mm", "tip_z_mm")
 CURRENTS = ("I1_A", "I2_A", "I3_A")
 FIELDS = ("Bx_mT", "By_mT", "Bz_mT")
 SEGMENT = re.compile(r"^seg([1-9][0-9]*)_([xyz])_mm$")
+GRATING = re.compile(r"^fbg([1-9][0-9]*)_core([0-9]+)_nm$")
 MAX_ROWS = 10_000
 # A measured point may lie this far beyond the tube's reach from its base: the measurement's
 # noise and the mount's tilt move it, a wrong unit (m, cm, inches) moves it by far more.
@@ -48,6 +56,7 @@ class Measurements:
     tips: np.ndarray  # (n, 3) m
     segments: np.ndarray  # (k,) 0-based indices of the segments with measured end points
     shapes: np.ndarray  # (n, k, 3) m
+    wavelengths: np.ndarray | None  # (n, K, C) m, the fibre's gratings, if the file has them
 
     @property
     def rows(self) -> int:
@@ -55,12 +64,22 @@ class Measurements:
 
 
 def read_measurements(
-    path: Path, chain: Chain, base: np.ndarray, coils: CoilSystem, field_map: FieldSource
+    path: Path,
+    chain: Chain,
+    fibre: Fibre,
+    base: np.ndarray,
+    coils: CoilSystem,
+    field_map: FieldSource,
 ) -> Measurements:
-    """The file at `path`, checked against the tube (`chain`, its base at `base`) and coils."""
+    """The file at `path`, checked against the tube (`chain`, its base at `base`), its fibre
+    and the coils."""
     n_segments = len(chain.segment_arcs())
-    read, (given, measured_segments) = read_number_table(
-        path, 16 << 20, MAX_ROWS, "held field", lambda header: _columns(path, header, n_segments)
+    read, (given, measured_segments, has_gratings) = read_number_table(
+        path,
+        16 << 20,
+        MAX_ROWS,
+        "held field",
+        lambda header: _columns(path, header, n_segments, fibre),
     )
     data, pick = read.data, read.columns
     tips = pick(TIP) * 1e-3
@@ -78,6 +97,11 @@ def read_measurements(
         _check_currents(path, currents, coils)
     else:
         currents = _currents_for_fields(path, pick(FIELDS) * 1e-3, tips, coils, field_map)
+    wavelengths = None
+    if has_gratings:
+        shape = (len(tips), len(fibre.stations), 1 + len(fibre.core_angles))
+        wavelengths = 1e-9 * pick(grating_columns(fibre)).reshape(shape)
+        _check_bands(path, wavelengths, fibre)
     return Measurements(
         Path(path),
         hashlib.sha256(data).hexdigest(),
@@ -86,18 +110,34 @@ def read_measurements(
         tips,
         segments,
         shapes,
+        wavelengths,
     )
 
 
-def _columns(path: Path, header: list[str], n_segments: int) -> tuple[str, set[int]]:
+def grating_columns(fibre: Fibre) -> tuple[str, ...]:
+    """The fibre's columns, station by station, each station's cores in order."""
+    cores = 1 + len(fibre.core_angles)
+    return tuple(f"fbg{k + 1}_core{c}_nm" for k in range(len(fibre.stations)) for c in range(cores))
+
+
+def _columns(
+    path: Path, header: list[str], n_segments: int, fibre: Fibre
+) -> tuple[str, set[int], bool]:
     """Which columns the header names; anything unknown, repeated or incomplete is refused."""
     seen: set[str] = set()
     segments: dict[int, set[str]] = {}
+    gratings = grating_columns(fibre)
     for name in header:
         if name in seen:
             raise TwinError(f"{path}: column {name} appears twice — keep one")
         seen.add(name)
         match = SEGMENT.match(name)
+        if GRATING.match(name) and name not in gratings:
+            raise TwinError(
+                f"{path}: column {name} names no grating of the fibre, which has "
+                f"{len(fibre.stations)} stations of {1 + len(fibre.core_angles)} cores — use "
+                f"{gratings[0]} to {gratings[-1]}"
+            )
         if match:
             index = int(match.group(1))
             if index > n_segments:
@@ -106,11 +146,11 @@ def _columns(path: Path, header: list[str], n_segments: int) -> tuple[str, set[i
                     f"{n_segments} — number the segments 1 to {n_segments} from the base"
                 )
             segments.setdefault(index - 1, set()).add(match.group(2))
-        elif name not in (*TIP, *CURRENTS, *FIELDS):
+        elif name not in (*TIP, *CURRENTS, *FIELDS, *gratings):
             raise TwinError(
                 f"{path}: unknown column '{name}' — use {', '.join(TIP)}, then "
                 f"{', '.join(CURRENTS)} or {', '.join(FIELDS)}, and optionally seg<i>_x_mm, "
-                "seg<i>_y_mm, seg<i>_z_mm"
+                "seg<i>_y_mm, seg<i>_z_mm and fbg<k>_core<c>_nm"
             )
     missing = [name for name in TIP if name not in seen]
     if missing:
@@ -132,7 +172,14 @@ def _columns(path: Path, header: list[str], n_segments: int) -> tuple[str, set[i
             raise TwinError(
                 f"{path}: missing column seg{index + 1}_{absent}_mm — a shape point needs x, y, z"
             )
-    return ("currents" if has_currents else "fields"), set(segments)
+    has_gratings = any(name in seen for name in gratings)
+    unread = [name for name in gratings if name not in seen]
+    if has_gratings and unread:
+        raise TwinError(
+            f"{path}: missing column {unread[0]} — the fibre's reading needs every grating "
+            f"({gratings[0]} to {gratings[-1]})"
+        )
+    return ("currents" if has_currents else "fields"), set(segments), has_gratings
 
 
 def _check_reach(
@@ -154,6 +201,21 @@ def _check_reach(
             f"{path} row {row + 2}: the {what} at {_mm(points[row])} mm is "
             f"{1e3 * distance[row]:.1f} mm from the tube's base at {_mm(base)} mm, beyond its "
             f"{1e3 * arc:.1f} mm of tube — check the units (mm) and the frame (PaCMag's)"
+        )
+
+
+def _check_bands(path: Path, wavelengths: np.ndarray, fibre: Fibre) -> None:
+    """Each station's gratings reflect in its own band (WDM): a wavelength outside it is in
+    another unit or belongs to another station."""
+    centres = np.asarray(fibre.bragg_wavelengths)[None, :, None]
+    outside = np.abs(wavelengths - centres) > BRAGG_SPACING / 2
+    if outside.any():
+        row, station, core = (int(i) for i in np.argwhere(outside)[0])
+        low, high = (1e9 * (centres[0, station, 0] + s * BRAGG_SPACING / 2) for s in (-1, 1))
+        raise TwinError(
+            f"{path} row {row + 2}: fbg{station + 1}_core{core}_nm = "
+            f"{1e9 * wavelengths[row, station, core]:g} is outside station {station + 1}'s band "
+            f"({low:g}–{high:g} nm) — wavelengths must be in nm, stations numbered from the base"
         )
 
 

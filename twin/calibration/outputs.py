@@ -2,8 +2,9 @@
 scenario, all into one folder that appears whole or not at all (`twin.atomic.directory`).
 
 The calibrated values describe the twin's *model*, not the rig: the calibrated scenario is
-the input one with a `[model]` section (the estimator's stiffness and moment scales and
-base tilt) and `_calibrated` added to its name; its `[mismatch]`, the simulated rig, is kept.
+the input one with a `[model]` section (the estimator's stiffness and moment scales, base
+tilt, magnet offset and fibre twist: the fitted keys and the input's values of the others)
+and `_calibrated` added to its name; its `[mismatch]`, the simulated rig, is kept.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from twin.scenario.schema import Scenario
 
 FORMAT = "twin-calibration/1"
 SCENARIO_FILE = "calibrated_scenario.toml"
-NOT_FITTED = "magnet offset and fibre twist (not fitted: see twin/calibration/fit.py)"
 _TABLE = re.compile(r"^\s*\[")
 _MODEL_TABLE = re.compile(r"^\s*\[\s*model\s*\]\s*(#.*)?$")
 _NAME = re.compile(r'^(\s*name\s*=\s*)(".*?"|\'.*?\')(\s*(#.*)?)$')
@@ -44,13 +44,11 @@ def calibrated_scenario(text: str, scenario: Scenario, fit: Fit, source: Path) -
             line = f'{match.group(1)}"{scenario.name}_calibrated"{match.group(3)}'
             renamed = True
         kept.append(line)
-    p = fit.parameters
+    wanted = {key: key_value(fit.parameters, key) for key in KEYS}
     kept += [
         "",
         f"[model]  # twin calibrate {source.name}: the twin's model of the rig, fitted",
-        f"stiffness_scale = {p.stiffness_scale!r}",
-        f"moment_scale = {p.moment_scale!r}",
-        f"base_tilt_deg = {key_value(p, 'base_tilt_deg')!r}",
+        *(f"{key} = {value!r}" for key, value in wanted.items()),
     ]
     out = "\n".join(kept) + "\n"
     # Check what was made: a rewrite the scenario's own schema reads back as meant.
@@ -58,11 +56,9 @@ def calibrated_scenario(text: str, scenario: Scenario, fit: Fit, source: Path) -
         check = Scenario.model_validate(tomllib.loads(out))
     except (tomllib.TOMLDecodeError, ValueError) as error:
         raise TwinError(f"cannot write the calibrated scenario: {error}".split("\n")[0]) from None
-    wanted = (p.stiffness_scale, p.moment_scale, key_value(p, "base_tilt_deg"))
-    got = (check.model.stiffness_scale, check.model.moment_scale, check.model.base_tilt_deg)
     if (
         not renamed
-        or got != wanted
+        or check.model.model_dump() != wanted
         or check.model_dump(exclude={"name", "model"})
         != (scenario.model_dump(exclude={"name", "model"}))
     ):
@@ -86,7 +82,6 @@ def document(fit: Fit, m: Measurements, scenario_path: Path) -> dict[str, object
         "rows": m.rows,
         "shape_segments": [int(i) + 1 for i in m.segments],
         "fitted": list(fit.keys),
-        "not_fitted": NOT_FITTED,
         "parameters": {
             key: {
                 "start": key_value(fit.start, key),
@@ -104,6 +99,7 @@ def document(fit: Fit, m: Measurements, scenario_path: Path) -> dict[str, object
             "max_before": float(1e3 * before.max()),
             "max_after": float(1e3 * after.max()),
         },
+        "fibre_tip_error_mm": _fibre_errors(fit, m),
         "shape_error_mm": (
             {
                 "mean_before": float(1e3 * shape_before.mean()),
@@ -172,6 +168,14 @@ def _plots(folder: Path, fit: Fit, m: Measurements) -> None:
     fig.tight_layout()
     fig.savefig(folder / "tips.png", dpi=100)
     plt.close(fig)
+
+
+def _fibre_errors(fit: Fit, m: Measurements) -> dict[str, float] | None:
+    """The fibre's reconstructed tip against the measured one, where the twist is fitted."""
+    before, after = fit.before.fibre_tip_errors(m), fit.after.fibre_tip_errors(m)
+    if before is None or after is None:
+        return None
+    return {"rms_before": _rms_mm(before), "rms_after": _rms_mm(after)}
 
 
 def _rms_mm(errors: np.ndarray) -> float:

@@ -14,6 +14,7 @@ from twin.field import load_calibration, load_coils
 from twin.model.mjcf import mount_position
 from twin.scenario.model import model_chain
 from twin.scenario.schema import load_scenario
+from twin.sensors import Fibre
 
 
 def run_calibration(
@@ -30,7 +31,7 @@ def run_calibration(
     start = scenario.model.parameters()
     chain = model_chain(design, scenario.magnets, start)
     base = mount_position(chain, scenario.configuration)
-    m = read_measurements(measurements, chain, base, coils, field_map)
+    m = read_measurements(measurements, chain, Fibre.from_design(design), base, coils, field_map)
     setup = Setup(design, scenario.magnets, scenario.fidelity, scenario.configuration, field_map)
     fit = calibrate(setup, m, start, keys)
     calibrated = write_outputs(out, fit, m, scenario_path, text)

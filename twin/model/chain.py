@@ -60,6 +60,7 @@ class Chain:
     dipole_moment: float  # A·m² per magnet, along +x
     fibre_stations: tuple[float, ...]  # FBG station arc lengths
     camera_fov: float  # rad, vertical field of view of the tip camera
+    magnet_offset: float = 0.0  # m, the magnet stack's shift along x from its seat at the tip
 
     @property
     def link_starts(self) -> np.ndarray:
@@ -77,11 +78,14 @@ class Chain:
         return link, arc - self.link_starts[link]
 
     def magnet_centres(self) -> np.ndarray:
-        """Arc lengths of the magnet centres, stacked beyond the tip."""
-        return self.length + (np.arange(self.magnet_count) + 0.5) * self.magnet_thickness
+        """Arc lengths of the magnet centres, stacked beyond the tip (and the offset)."""
+        stack = (np.arange(self.magnet_count) + 0.5) * self.magnet_thickness
+        return self.length + self.magnet_offset + stack
 
 
-def build_chain(design: Design, magnet_count: int | None = None) -> Chain:
+def build_chain(
+    design: Design, magnet_count: int | None = None, magnet_offset: float = 0.0
+) -> Chain:
     mech = mechanics(design)
     n_joints = 2 * design.N
     pitch = design.L / n_joints
@@ -121,6 +125,7 @@ def build_chain(design: Design, magnet_count: int | None = None) -> Chain:
         dipole_moment=mag.dipole_moment,
         fibre_stations=design.fibre_stations,
         camera_fov=design.camera_fov,
+        magnet_offset=magnet_offset,
     )
 
 

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from twin.design import Design
 from twin.model.chain import Chain, Fidelity, build_chain
-from twin.model.mjcf import Configuration
+from twin.model.mjcf import Configuration, tilted_mount
 from twin.quasistatic import QuasiStaticModel
+from twin.quasistatic.kinematics import quat_to_matrix
 
 
 @dataclass(frozen=True)
@@ -22,10 +25,14 @@ class ModelParameters:
     stiffness_scale: float = 1.0  # on E, so on every Eq. 6 stiffness
     moment_scale: float = 1.0  # on the magnets' dipole moment
     base_tilt: float = 0.0  # rad about world y, as `ModelOptions.base_tilt` tilts the plant
+    magnet_offset: float = 0.0  # m, the magnets' shift along the tube axis (+ beyond the tip)
+    fibre_twist: float = 0.0  # rad, the fibre's roll in its channel, as the reconstruction takes it
 
 
 def model_chain(design: Design, magnets: int, parameters: ModelParameters) -> Chain:
-    return build_chain(design.with_stiffness_scale(parameters.stiffness_scale), magnets)
+    return build_chain(
+        design.with_stiffness_scale(parameters.stiffness_scale), magnets, parameters.magnet_offset
+    )
 
 
 def build_model(
@@ -42,3 +49,13 @@ def build_model(
         moment_scale=parameters.moment_scale,
         base_tilt=parameters.base_tilt,
     )
+
+
+def mount_frame(
+    configuration: Configuration, length: float, base_tilt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tube's base as the model has it: its position (m) and axes (columns) in the
+    world, tilted as the quasi-static model's base is (`build_kinematics`), so the fibre's
+    reconstruction, the fusion, the planner and the controllers share the model's frame."""
+    quat, position = tilted_mount(configuration, length, base_tilt)
+    return position, quat_to_matrix(quat)

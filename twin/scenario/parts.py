@@ -16,15 +16,14 @@ from twin.field import BiotSavartField, CoilSystem, FieldSource, load_calibratio
 from twin.loop import Walls, period_steps
 from twin.model.chain import Chain, build_chain
 from twin.model.contact import ContactSettings, WallContact
-from twin.model.mjcf import ModelOptions, tilted_mount, tube_parts
+from twin.model.mjcf import ModelOptions, tube_parts
 from twin.model.scene import ScenePart, compose
 from twin.phantoms import names as phantom_names
 from twin.phantoms.part import PhantomPart
 from twin.plant import Plant, StageDrive
 from twin.plant.plant import rest_pose
 from twin.quasistatic import QuasiStaticModel, uniform_field
-from twin.quasistatic.kinematics import quat_to_matrix
-from twin.scenario.model import ModelParameters, build_model, model_chain
+from twin.scenario.model import ModelParameters, build_model, model_chain, mount_frame
 from twin.scenario.schema import Scenario
 from twin.sensors import RenderedStereo
 from twin.sensors.camera import TipCamera
@@ -52,14 +51,10 @@ class Parts:
         )
 
     def mount(self, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-        """The tube's base as the twin believes the rig: its position (m) and axes (columns)
-        in the world, tilted by [model]'s base tilt as the quasi-static model's base is
-        (`build_kinematics`), so the fibre's reconstruction, the fusion, the planner and
-        the controllers share the model's frame."""
-        quat, position = tilted_mount(
+        """The tube's base as the twin believes the rig ([model]'s base tilt)."""
+        return mount_frame(
             scenario.configuration, self.nominal.length, self.model_parameters.base_tilt
         )
-        return position, quat_to_matrix(quat)
 
     @property
     def limits(self) -> np.ndarray:
@@ -72,7 +67,7 @@ def build_parts(scenario: Scenario) -> Parts:
     coils = load_coils()
     field_map = load_calibration()
     m = scenario.mismatch
-    chain = build_chain(m.plant_design(design), magnet_count=scenario.magnets)
+    chain = build_chain(m.plant_design(design), scenario.magnets, m.magnet_offset_mm * 1e-3)
     rest = QuasiStaticModel(
         chain,
         scenario.fidelity,

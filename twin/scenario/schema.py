@@ -45,6 +45,9 @@ Gain = Annotated[float, Field(ge=0, le=1)]  # N·m/(rad·s) or N·m/(rad·s²): 
 Field_mT = Annotated[float, Field(gt=0, le=1000)]  # the coils bound it on build
 Length_mm = Annotated[float, Field(ge=-1000, le=1000)]
 Seconds = Annotated[float, Field(ge=0, le=MAX_DURATION_S)]
+# A seating error of the magnet stack along the tube (+ beyond the tip); more is a redesign
+MagnetOffset_mm = Annotated[float, Field(ge=-5, le=5)]
+Tilt_deg = Annotated[float, Field(ge=-90, le=90)]
 
 
 class _Strict(BaseModel):
@@ -291,7 +294,8 @@ class Mismatch(_Strict):
     stiffness_scale: Scale = 1.0
     moment_scale: Scale = 1.0
     mass_scale: Scale = 1.0
-    base_tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+    base_tilt_deg: Tilt_deg = 0.0
+    magnet_offset_mm: MagnetOffset_mm = 0.0
     plant_field: Literal["fitted", "truth"] = "fitted"  # truth: Biot–Savart in the plant
     measurement_noise_mm: Annotated[float, Field(ge=0, le=10)] = 0.0
     seed: Annotated[int, Field(ge=0, lt=2**32)] = 0
@@ -313,11 +317,19 @@ class ModelSection(_Strict):
 
     stiffness_scale: Scale = 1.0
     moment_scale: Scale = 1.0
-    base_tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+    base_tilt_deg: Tilt_deg = 0.0
+    magnet_offset_mm: MagnetOffset_mm = 0.0
+    # the fibre's roll in its channel at the base, as the shape reconstruction takes it
+    # (a closed loop's `sensors.calibrate_fbg` registers the fibre afresh instead)
+    fibre_twist_deg: Annotated[float, Field(ge=-180, le=180)] = 0.0
 
     def parameters(self) -> ModelParameters:
         return ModelParameters(
-            self.stiffness_scale, self.moment_scale, math.radians(self.base_tilt_deg)
+            self.stiffness_scale,
+            self.moment_scale,
+            math.radians(self.base_tilt_deg),
+            self.magnet_offset_mm * 1e-3,
+            math.radians(self.fibre_twist_deg),
         )
 
 

@@ -100,6 +100,14 @@ class ShapeReconstruction:
         positions, rotations = self._integrate(measurement.wavelengths[None], self.calibration)
         return FibreShape(self.arcs, positions[0], rotations[0])
 
+    def positions_at(
+        self, wavelengths: np.ndarray, arcs: np.ndarray, calibration: Calibration
+    ) -> np.ndarray:
+        """(B, A, 3) positions at `arcs` on the shapes of a batch (B, K, C) of measurements,
+        the fibre registered as `calibration` says."""
+        positions, _ = self._integrate(wavelengths, calibration)
+        return _positions_at(self.arcs, positions, arcs)
+
     def _twist(self, calibration: Calibration) -> np.ndarray:
         return calibration.twist_offset + calibration.twist_rate * np.asarray(self.fibre.stations)
 
@@ -241,15 +249,12 @@ def calibrate(
 ) -> Calibration:
     """Register the fibre to ground-truth shapes (paper IV-B-1): the twist offset, twist rate
     and curvature gain that minimise the position error at points along every shape."""
-    grid = reconstruction.arcs
     arcs = reconstruction.length * np.arange(1, CALIBRATION_POINTS + 1) / CALIBRATION_POINTS
     wavelengths = np.stack([measurement.wavelengths for measurement, _ in pairs])
     targets = np.stack([truth.positions_at(arcs) for _, truth in pairs])
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        calibration = Calibration(*x)
-        positions, _ = reconstruction._integrate(wavelengths, calibration)
-        return (_positions_at(grid, positions, arcs) - targets).ravel()
+        return (reconstruction.positions_at(wavelengths, arcs, Calibration(*x)) - targets).ravel()
 
     start = _initial_guess(reconstruction, wavelengths, targets)
     scale = np.array([1.0, 1.0 / reconstruction.length, 1.0])
