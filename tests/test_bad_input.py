@@ -67,6 +67,7 @@ SCENARIO_CASES = [
     ("far magnets", OPEN + "[mismatch]\nmagnet_offset_mm = 9\n", "'mismatch.magnet_offset_mm'"),
     ("model magnets", OPEN + "[model]\nmagnet_offset_mm = -6\n", "'model.magnet_offset_mm'"),
     ("model twist", OPEN + "[model]\nfibre_twist_deg = 200\n", "'model.fibre_twist_deg'"),
+    ("open twist", OPEN + "[model]\nfibre_twist_deg = 20\n", "reads no fibre"),
     ("nan angle", edit(OPEN, 'shape = "square"', 'shape = "line"\nline_angle_deg = nan'), "angle"),
     ("inf field", edit(OPEN, "B_max_mT = 15", "B_max_mT = inf"), "B_max_mT"),
     ("nan settle", edit(OPEN, "settle_s = 3", "settle_s = nan"), "settle_s"),

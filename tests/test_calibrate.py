@@ -387,12 +387,23 @@ def test_the_calibrated_scenario_carries_the_offset_and_the_twist(optional: dict
     assert twist == pytest.approx(math.radians(p["fibre_twist_deg"]["value"]), abs=1e-12)
 
 
-def test_the_twist_is_not_fitted_without_the_fibres_reading(
-    rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("scenario", "message"),
+    [("optional", "has no fibre reading"), ("rig", "open loop and reads no fibre")],
+)
+def test_the_twist_is_not_fitted_without_a_fibre(
+    rig: dict,
+    optional: dict,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    scenario: str,
+    message: str,
 ) -> None:
-    code, out = _bad(rig, rig["csv"].read_text(), tmp_path, "--fit", "fibre_twist_deg")
+    """Measurements without the fibre's wavelengths, or a scenario without a fibre."""
+    on = {"rig": rig, "optional": optional}[scenario]
+    code, out = _bad(on, rig["csv"].read_text(), tmp_path, "--fit", "fibre_twist_deg")
     err = capsys.readouterr().err.strip()
-    assert code == 2 and "no fibre reading" in err and "\n" not in err
+    assert code == 2 and message in err and "\n" not in err
     assert not out.exists()
 
 

@@ -10,6 +10,7 @@ from twin.calibration.measurements import Measurements, read_measurements
 from twin.calibration.outputs import write_outputs
 from twin.datafile import read_bytes
 from twin.design import load_design
+from twin.errors import TwinError
 from twin.field import load_calibration, load_coils
 from twin.model.mjcf import mount_position
 from twin.scenario.model import model_chain
@@ -25,6 +26,11 @@ def run_calibration(
     scenario = load_scenario(scenario_path)
     text = read_bytes(scenario_path, "scenario").decode()
     check_keys(keys, rows=10**9, source=str(measurements))  # the names first, the count below
+    if "fibre_twist_deg" in keys and not scenario.reads_the_fibre:
+        raise TwinError(
+            f"{scenario_path} is an open loop and reads no fibre — fit fibre_twist_deg with a "
+            "closed-loop or navigation scenario"
+        )
     design = load_design(scenario.manipulator)
     coils = load_coils()
     field_map = load_calibration()

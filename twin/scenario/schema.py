@@ -515,14 +515,22 @@ class Scenario(_Strict):
                 filled[key] = value
         return filled
 
+    @property
+    def reads_the_fibre(self) -> bool:
+        """Closed loops and navigation fuse the FBG fibre; open loops have none."""
+        return isinstance(self.control, ClosedLoop | Navigation)
+
     @model_validator(mode="after")
     def _sections_fit_the_kind(self) -> Scenario:
-        closed = isinstance(self.control, ClosedLoop | Navigation)
-        if not closed:
+        if not self.reads_the_fibre:
             for section in sorted(CLOSED_LOOP_ONLY & self.model_fields_set):
                 raise ValueError(f"[{section}] is only used by closed-loop scenarios — remove it")
             for key in sorted(CLOSED_LOOP_TOLERANCES & self.tolerances.model_fields_set):
                 raise ValueError(f"tolerances.{key} is only used in closed loop — remove it")
+            if self.model.fibre_twist_deg != 0:
+                raise ValueError(
+                    "model.fibre_twist_deg: an open-loop scenario reads no fibre — remove it"
+                )
         if self.duration_s * self.rates.control_hz < 1:
             raise ValueError(
                 f"duration_s ({self.duration_s:g}) is shorter than one control period "
