@@ -372,6 +372,10 @@ def test_the_fit_recovers_the_magnets_offset_and_the_fibres_twist(optional: dict
     print(fibre, at_truth, doc["tip_error_mm"])
     assert fibre["rms_after"] <= at_truth < fibre["rms_before"] / 3
     assert doc["tip_error_mm"]["rms_after"] < 0.7
+    rows = (optional["out"] / "residuals.csv").read_text().splitlines()
+    assert rows[0].endswith(",fibre_tip_error_before_mm,fibre_tip_error_after_mm")
+    after = np.array([float(r.split(",")[-1]) for r in rows[1:]])
+    assert np.sqrt(np.mean(after**2)) == pytest.approx(fibre["rms_after"], rel=1e-3)
 
 
 def test_the_calibrated_scenario_carries_the_offset_and_the_twist(optional: dict) -> None:

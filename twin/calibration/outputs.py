@@ -116,13 +116,19 @@ def document(fit: Fit, m: Measurements, scenario_path: Path) -> dict[str, object
 
 
 def residual_rows(fit: Fit, m: Measurements) -> str:
-    before, after = fit.before.tip_errors(m), fit.after.tip_errors(m)
-    shape_before, shape_after = fit.before.shape_errors(m), fit.after.shape_errors(m)
-    lines = [
-        "row,tip_error_before_mm,tip_error_after_mm,shape_error_before_mm,shape_error_after_mm"
-    ]
+    """Per row, the model's tip and shape errors before and after, and the fibre's tip
+    error where the twist is fitted."""
+    columns = {
+        "tip_error": (fit.before.tip_errors(m), fit.after.tip_errors(m)),
+        "shape_error": (fit.before.shape_errors(m), fit.after.shape_errors(m)),
+    }
+    fibre = fit.before.fibre_tip_errors(m), fit.after.fibre_tip_errors(m)
+    if fibre[0] is not None and fibre[1] is not None:
+        columns["fibre_tip_error"] = (fibre[0], fibre[1])
+    header = ["row", *(f"{name}_{when}_mm" for name in columns for when in ("before", "after"))]
+    lines = [",".join(header)]
     for i in range(m.rows):
-        cells = [before[i], after[i], shape_before[i], shape_after[i]]
+        cells = [values[i] for pair in columns.values() for values in pair]
         lines.append(f"{i + 2}," + ",".join("" if np.isnan(v) else f"{1e3 * v:.4f}" for v in cells))
     return "\n".join(lines) + "\n"
 
