@@ -380,7 +380,9 @@ def test_the_fit_recovers_the_magnets_offset_and_the_fibres_twist(optional: dict
 
 def test_the_calibrated_scenario_carries_the_offset_and_the_twist(optional: dict) -> None:
     p = optional["doc"]["parameters"]
-    scenario = load_scenario(optional["out"] / "calibrated_scenario.toml")
+    path = optional["out"] / "calibrated_scenario.toml"
+    scenario = load_scenario(path)
+    assert prepare(path).scenario == scenario  # `twin run` builds it
     parts = build_parts(scenario)
     seated = model_chain(parts.design, 3, ModelParameters()).magnet_centres()
     shift = parts.nominal.magnet_centres() - seated

@@ -142,8 +142,9 @@ def calibrate(
         ),
     ] = "stiffness_scale,moment_scale,base_tilt_deg",
 ) -> None:
-    """Fit the twin's model (stiffness, moment, base tilt; optionally the magnets' offset and
-    the fibre's twist) to measured tips, shapes and fibre readings."""
+    """Fit the twin's model to measured tips, shapes and fibre readings.
+
+    Default: the stiffness and moment scales, the base tilt; optional: magnet offset, twist."""
     import math
 
     from twin.calibration.fit import key_value
@@ -184,6 +185,7 @@ def view(
     ] = None,
 ) -> None:
     """Serve the interactive browser viewer: the same sim loop, steered live (Ctrl-C stops).
+
     A navigation scenario or --phantom is a rehearsal: steer by hand or hand to the autopilot."""
     from twin.viewer.app import Start, serve
 
