@@ -168,6 +168,9 @@ def _plots(folder: Path, fit: Fit, m: Measurements) -> None:
         ax.scatter(1e3 * m.tips[:, a], 1e3 * m.tips[:, b], s=14, c="k", label="measured")
         ax.scatter(1e3 * fit.before.tips[:, a], 1e3 * fit.before.tips[:, b], s=8, label="before")
         ax.scatter(1e3 * fit.after.tips[:, a], 1e3 * fit.after.tips[:, b], s=8, label="after")
+        if fit.after.fibre is not None:  # the fibre's tip, rolled by the fitted twist
+            fibre = fit.after.fibre[:, -1]
+            ax.scatter(1e3 * fibre[:, a], 1e3 * fibre[:, b], s=8, marker="x", label="fibre, after")
         ax.set(xlabel=f"{'xyz'[a]} (mm)", ylabel=f"{'xyz'[b]} (mm)")
         ax.set_aspect("equal", adjustable="datalim")
     axes[0].legend(fontsize=8)
