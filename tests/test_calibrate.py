@@ -33,7 +33,7 @@ from twin.scenario.fused import fibre_sensor, reconstruction_of
 from twin.scenario.model import ModelParameters, model_chain
 from twin.scenario.parts import build_parts
 from twin.scenario.run import prepare
-from twin.scenario.schema import load_scenario
+from twin.scenario.schema import ModelSection, load_scenario
 from twin.sensors import Fibre
 
 TRUTH = {"stiffness_scale": 1.25, "moment_scale": 0.7, "base_tilt_deg": 0.5}
@@ -162,9 +162,14 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 @pytest.fixture(scope="module")
 def calibrated(rig: dict) -> dict:
+    return _calibrate(rig)
+
+
+def _calibrate(rig: dict, *fit: str) -> dict:
+    """`twin calibrate` on the rig's measurements (with --fit `fit`, if given)."""
     out = rig["folder"] / "calibrated"
     args = ["calibrate", str(rig["csv"]), "--scenario", str(rig["scenario"]), "--out", str(out)]
-    assert run_cli(args) == 0
+    assert run_cli([*args, *fit]) == 0
     return {"out": out, "doc": json.loads((out / "calibration.json").read_text())}
 
 
@@ -172,9 +177,7 @@ def test_the_fit_recovers_the_hidden_mismatch(calibrated: dict) -> None:
     doc = calibrated["doc"]
     p = doc["parameters"]
     print({key: (p[key]["value"], p[key]["sigma"]) for key in TRUTH}, doc["fit_seconds"])
-    for key in ("stiffness_scale", "moment_scale"):
-        assert abs(p[key]["value"] / TRUTH[key] - 1) < 0.03, key
-    assert abs(p["base_tilt_deg"]["value"] - TRUTH["base_tilt_deg"]) < 0.1
+    _assert_default_keys_recovered(p)
     for key in TRUTH:  # the reported 1σ is honest: the truth lies within 4 of them
         assert p[key]["sigma"] > 0 and abs(p[key]["value"] - TRUTH[key]) < 4 * p[key]["sigma"]
     assert doc["condition_normalised_JtJ"] < 100  # the field set separates the three keys
@@ -182,6 +185,13 @@ def test_the_fit_recovers_the_hidden_mismatch(calibrated: dict) -> None:
     assert errors["rms_after"] < 0.7 < 3 < errors["rms_before"]  # noise: 0.3·√3 = 0.52 mm
     assert doc["unconverged_solves_after"] == 0
     assert doc["fit_seconds"] < 10
+
+
+def _assert_default_keys_recovered(p: dict) -> None:
+    """The issue's bounds: both scales within 3 %, the tilt within 0.1°."""
+    for key in ("stiffness_scale", "moment_scale"):
+        assert abs(p[key]["value"] / TRUTH[key] - 1) < 0.03, key
+    assert abs(p["base_tilt_deg"]["value"] - TRUTH["base_tilt_deg"]) < 0.1
 
 
 def test_the_outputs_are_written_whole(calibrated: dict) -> None:
@@ -340,19 +350,14 @@ def _shift(row: str, column: int, mm: float) -> str:
 def optional(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """All five keys fitted to the rig with the magnets offset and the fibre twisted."""
     rig = _make_rig(tmp_path_factory.mktemp("optional"), OPTIONAL_SCENARIO, with_fibre=True)
-    out = rig["folder"] / "calibrated"
-    args = ["calibrate", str(rig["csv"]), "--scenario", str(rig["scenario"]), "--out", str(out)]
-    assert run_cli([*args, "--fit", ",".join(OPTIONAL_TRUTH)]) == 0
-    return {**rig, "out": out, "doc": json.loads((out / "calibration.json").read_text())}
+    return {**rig, **_calibrate(rig, "--fit", ",".join(OPTIONAL_TRUTH))}
 
 
 def test_the_fit_recovers_the_magnets_offset_and_the_fibres_twist(optional: dict) -> None:
     doc = optional["doc"]
     p = doc["parameters"]
     print({key: (p[key]["value"], p[key]["sigma"]) for key in OPTIONAL_TRUTH}, doc["fit_seconds"])
-    for key in ("stiffness_scale", "moment_scale"):
-        assert abs(p[key]["value"] / OPTIONAL_TRUTH[key] - 1) < 0.03, key
-    assert abs(p["base_tilt_deg"]["value"] - OPTIONAL_TRUTH["base_tilt_deg"]) < 0.1
+    _assert_default_keys_recovered(p)
     # The magnets' weight (0.24 g) is the offset's only lever: known to ~1 mm from these rows
     assert p["magnet_offset_mm"]["sigma"] < 1.5
     for key in ("stiffness_scale", "moment_scale", "base_tilt_deg", "magnet_offset_mm"):
@@ -364,9 +369,7 @@ def test_the_fit_recovers_the_magnets_offset_and_the_fibres_twist(optional: dict
     # what is left is the reconstruction's own error on these bends (4 stations, 16 mm of
     # tip travel): the fibre rolled by the true twist does no better
     m = _measurements(optional, optional["csv"])
-    truth = Predictor(_setup(optional), m, fibre=True)(
-        ModelParameters(1.25, 0.7, math.radians(0.5), 2e-3, math.radians(15.0))
-    )
+    truth = Predictor(_setup(optional), m, fibre=True)(ModelSection(**OPTIONAL_TRUTH).parameters())
     errors = truth.fibre_tip_errors(m)
     at_truth = 1e3 * np.sqrt(np.mean(errors**2))
     print(fibre, at_truth, doc["tip_error_mm"])

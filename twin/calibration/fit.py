@@ -120,6 +120,11 @@ class Fit:
     seconds: float
     status: str  # least squares' message
 
+    def fibre_tip_errors(self, m: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
+        """The fibre's tip errors (n,) before and after, where the twist is fitted."""
+        before, after = self.before.fibre_tip_errors(m), self.after.fibre_tip_errors(m)
+        return None if before is None or after is None else (before, after)
+
 
 class Predictor:
     """The model's tips and shapes at given parameters, each row warm-started from its own
@@ -133,6 +138,7 @@ class Predictor:
         self.fields: list[Field] = [solver_field(setup.field_map, c) for c in m.currents]
         self.warm: list[np.ndarray | None] = [None] * m.rows
         self.wavelengths = m.wavelengths if fibre else None
+        self.fibre = Fibre.from_design(setup.design)
         self.evaluations = 0
 
     def __call__(self, parameters: ModelParameters) -> Prediction:
@@ -161,7 +167,7 @@ class Predictor:
         """The reconstruction from the base where the model has it, rolled by the twist."""
         s = self.setup
         base = mount_frame(s.configuration, chain.length, parameters.base_tilt)
-        reconstruction = ShapeReconstruction(Fibre.from_design(s.design), chain.length, *base)
+        reconstruction = ShapeReconstruction(self.fibre, chain.length, *base)
         arcs = np.append(chain.segment_arcs()[self.segments], chain.length)
         twist = Calibration(twist_offset=parameters.fibre_twist)
         return reconstruction.positions_at(wavelengths, arcs, twist)

@@ -122,9 +122,9 @@ def residual_rows(fit: Fit, m: Measurements) -> str:
         "tip_error": (fit.before.tip_errors(m), fit.after.tip_errors(m)),
         "shape_error": (fit.before.shape_errors(m), fit.after.shape_errors(m)),
     }
-    fibre = fit.before.fibre_tip_errors(m), fit.after.fibre_tip_errors(m)
-    if fibre[0] is not None and fibre[1] is not None:
-        columns["fibre_tip_error"] = (fibre[0], fibre[1])
+    fibre = fit.fibre_tip_errors(m)
+    if fibre is not None:
+        columns["fibre_tip_error"] = fibre
     header = ["row", *(f"{name}_{when}_mm" for name in columns for when in ("before", "after"))]
     lines = [",".join(header)]
     for i in range(m.rows):
@@ -181,10 +181,10 @@ def _plots(folder: Path, fit: Fit, m: Measurements) -> None:
 
 def _fibre_errors(fit: Fit, m: Measurements) -> dict[str, float] | None:
     """The fibre's reconstructed tip against the measured one, where the twist is fitted."""
-    before, after = fit.before.fibre_tip_errors(m), fit.after.fibre_tip_errors(m)
-    if before is None or after is None:
+    fibre = fit.fibre_tip_errors(m)
+    if fibre is None:
         return None
-    return {"rms_before": _rms_mm(before), "rms_after": _rms_mm(after)}
+    return {"rms_before": _rms_mm(fibre[0]), "rms_after": _rms_mm(fibre[1])}
 
 
 def _rms_mm(errors: np.ndarray) -> float:

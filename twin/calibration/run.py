@@ -26,7 +26,7 @@ def run_calibration(
     scenario = load_scenario(scenario_path)
     text = read_bytes(scenario_path, "scenario").decode()
     check_keys(keys, rows=10**9, source=str(measurements))  # the names first, the count below
-    if "fibre_twist_deg" in keys and not scenario.reads_the_fibre:
+    if "fibre_twist_deg" in keys and not scenario.closes_the_loop:
         raise TwinError(
             f"{scenario_path} is an open loop and reads no fibre — fit fibre_twist_deg with a "
             "closed-loop or navigation scenario"

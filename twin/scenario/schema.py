@@ -516,13 +516,14 @@ class Scenario(_Strict):
         return filled
 
     @property
-    def reads_the_fibre(self) -> bool:
-        """Closed loops and navigation fuse the FBG fibre; open loops have none."""
+    def closes_the_loop(self) -> bool:
+        """Closed loops and navigation: the model fused with the FBG fibre. Open loops read
+        no fibre and use none of the closed loop's sections."""
         return isinstance(self.control, ClosedLoop | Navigation)
 
     @model_validator(mode="after")
     def _sections_fit_the_kind(self) -> Scenario:
-        if not self.reads_the_fibre:
+        if not self.closes_the_loop:
             for section in sorted(CLOSED_LOOP_ONLY & self.model_fields_set):
                 raise ValueError(f"[{section}] is only used by closed-loop scenarios — remove it")
             for key in sorted(CLOSED_LOOP_TOLERANCES & self.tolerances.model_fields_set):
