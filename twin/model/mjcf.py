@@ -127,7 +127,14 @@ def tube_parts(chain: Chain, options: ModelOptions) -> list[ScenePart]:
 
 @dataclass(frozen=True)
 class Physics:
-    """Compiler and solver settings: SI units, radians, the measured integrator."""
+    """Compiler and solver settings: SI units, radians, the measured integrator.
+
+    The rest trims what this scene does not need (bit-identical steps; `twin bench loop`
+    measured 7.5 → 8.7× real time at 100 Hz, 11.4 → 12.4× at 6.5 Hz): the tube is one
+    serial chain, so its mass matrix is dense and the dense Jacobian is the cheaper one
+    (MuJoCo's `auto` picks sparse above 60 DoF); it is one island, so island discovery finds
+    nothing; and without phantoms nothing collides, so collision detection is off until a
+    part brings walls (`ContactSettings` turns it back on)."""
 
     timestep: float = TIMESTEP
 
@@ -137,7 +144,12 @@ class Physics:
         spec.option.timestep = self.timestep
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
         spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
+        spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+        spec.option.disableflags |= (
+            mujoco.mjtDisableBit.mjDSBL_REFSAFE
+            | mujoco.mjtDisableBit.mjDSBL_ISLAND
+            | mujoco.mjtDisableBit.mjDSBL_CONTACT
+        )
 
 
 @dataclass(frozen=True)

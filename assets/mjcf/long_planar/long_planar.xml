@@ -1,8 +1,8 @@
 <mujoco model="long_planar">
   <compiler angle="radian"/>
 
-  <option timestep="0.005" integrator="discrete">
-    <flag refsafe="disable"/>
+  <option timestep="0.005" integrator="discrete" jacobian="dense">
+    <flag contact="disable" refsafe="disable" island="disable"/>
   </option>
 
   <worldbody>
