@@ -225,7 +225,6 @@ class FusionEstimator:
             time=time,
             tip_position=shape.tip_position + shift,
             tip_rotation=shape.tip_rotation,
-            segment_positions=np.einsum("am,...mi->...ai", self._weights(), shape.positions)
-            + shift,
+            segment_positions=self._weights() @ shape.positions + shift,
             magnet_positions=shape.tip_position[None, :] + shift,
         )

@@ -61,16 +61,19 @@ class ContactSettings:
     (2-5x) and their contact `dist` is a time of impact, not a depth, so the wall-depth
     sensor reads nonsense with them: off. `multiccd` stays on (MuJoCo 4's default).
 
-    What contacts cost (planar, vertical artery, MuJoCo timers, quiet machine): ~210 us per
-    mj_step against ~76 us in free space, of which collision ~85 us (broad phase ~20, mid- and
-    narrow phase ~65: the BVH of the 486 ring hulls walked once per tube body inside the
-    phantom; only ~8 geom pairs reach the convex collider, ~1-2 us each), the solver ~+25 us,
-    kinematics of the hulls ~+7 us. None of the contact settings moves it beyond the noise:
-    ccd_iterations 10 / tolerance 1e-4, multiccd off, margin 0-0.15 mm, island off, solver
-    iterations 20 / tolerance 1e-6, dense or sparse Jacobians, elliptic cones; the midphase
-    off costs +60 %, splitting the hulls into 18-222 bodies moves the cost to the broad phase,
-    merging rings into longer hulls intrudes into the lumen. Fewer tube bodies against the
-    hulls, or fewer hulls, is what would take it down."""
+    What contacts cost (planar, horizontal artery, the bench's dearest row; MuJoCo timers):
+    ~265 us per mj_step against ~83 us in free space. Collision takes ~124 us (broad phase
+    ~19, narrow ~105: the midphase hands the narrow phase ~190 capsule-hull pairs a step for
+    ~7 contacts, the 3 mm tube being close to every hull of a 4-7 mm lumen), the solver 76 us
+    against 32 (2.6 Newton iterations over ~55 rows against 1.2 over ~47). What does not take
+    it down: ccd_iterations 10 / tolerance 1e-4; margins below 0.3 mm (0.05 mm: -5 %, and the
+    tube sinks 0.53 mm); solver iterations 10 / tolerance 1e-6; elliptic cones (slower);
+    the hulls split into bodies of 12-96 (narrow phase unchanged, broad phase up); 6 sectors
+    a ring. multiccd off saves ~7 % and 8 sectors a ring ~12 %, but the tube then sinks
+    0.14 / 0.22 mm into a wall, and its segments reach 0.3-0.4 mm further out of the lumen's
+    middle; the midphase off costs +60 %;
+    rings merged into longer hulls intrude into the lumen. Fewer tube bodies against the
+    hulls is what would take it down."""
 
     margin: float = 0.3e-3
     gap: float = 0.0
