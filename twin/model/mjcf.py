@@ -129,15 +129,15 @@ def tube_parts(chain: Chain, options: ModelOptions) -> list[ScenePart]:
 class Physics:
     """Compiler and solver settings: SI units, radians, the measured integrator.
 
-    The rest trims what this scene does not need (bit-identical steps; `twin bench loop`
-    measured 7.5 → 8.7× real time at 100 Hz, 11.4 → 12.4× at 6.5 Hz): the tube is one
-    serial chain, so its mass matrix is dense and the dense Jacobian is the cheaper one
-    (MuJoCo's `auto` picks sparse above 60 DoF); it is one island, so island discovery finds
-    nothing; and without phantoms nothing collides, so collision detection is off until a
-    part brings walls (`ContactSettings` turns it back on). The PGS solver would be another
-    15 % off the free tube's step, but it leaves the stops chattering (the tube never settles
-    below 1e-8 rad/s), integrates the stage servo's damping explicitly, and lets the tube sink
-    0.39 mm into the artery where Newton holds it to 0.005 mm: Newton stays."""
+    The rest trims what this scene does not need (steps identical to round-off; `twin bench
+    loop` with ideal vision went 7.77 → 8.05× real time at 100 Hz, 10.62 → 12.41× at 6.5 Hz):
+    the tube is one serial chain, so its mass matrix is dense and the dense Jacobian is the
+    cheaper one (MuJoCo's `auto` picks sparse above 60 DoF); it is one island, so island
+    discovery finds nothing; and without phantoms nothing collides, so collision detection is
+    off until a part brings walls (`ContactSettings` turns it back on). The PGS solver would
+    be another 15 % off the free tube's step, but with flexures on their stops the tube never
+    settles below 1e-8 rad/s, it integrates the stage servo's damping explicitly, and it lets
+    the tube sink 0.39 mm into the artery where Newton holds it to 0.005 mm: Newton stays."""
 
     timestep: float = TIMESTEP
 
