@@ -71,9 +71,8 @@ class ContactSettings:
     the hulls split into bodies of 12-96 (narrow phase unchanged, broad phase up); 6 sectors
     a ring. multiccd off saves ~7 % and 8 sectors a ring ~12 %, but the tube then sinks
     0.14 / 0.22 mm into a wall, and its segments reach 0.3-0.4 mm further out of the lumen's
-    middle; the midphase off costs +60 %;
-    rings merged into longer hulls intrude into the lumen. Fewer tube bodies against the
-    hulls is what would take it down."""
+    middle; the midphase off costs +60 %; rings merged into longer hulls intrude into the
+    lumen. Fewer tube bodies against the hulls is what would take it down."""
 
     margin: float = 0.3e-3
     gap: float = 0.0

@@ -241,7 +241,7 @@ def _bishop_kernel(
 def _positions_at(grid: np.ndarray, positions: np.ndarray, arcs: np.ndarray) -> np.ndarray:
     """Positions (..., A, 3) at `arcs` from positions (..., M, 3) on the integration grid,
     linearly between grid points (chord error ≤ κ STEP²/8 ≈ 0.3 µm). A matmul, not an
-    einsum: numpy's einsum does not reach BLAS here and took 13 µs of the fusion's tick."""
+    einsum: numpy's einsum does not reach BLAS, 13 µs against 1.3 for (40, 60) @ (60, 3)."""
     return interpolation_weights(grid, arcs) @ positions
 
 
