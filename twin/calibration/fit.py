@@ -34,8 +34,8 @@ from twin.field import FieldSource
 from twin.model.chain import Chain, Fidelity
 from twin.model.mjcf import Configuration
 from twin.quasistatic import Field
-from twin.scenario.model import ModelParameters, build_model, model_chain, mount_frame
-from twin.sensors import Calibration, Fibre, ShapeReconstruction
+from twin.scenario.model import ModelParameters, build_model, fibre_reconstruction, model_chain
+from twin.sensors import Fibre
 
 
 @dataclass(frozen=True)
@@ -165,12 +165,9 @@ class Predictor:
         self, chain: Chain, parameters: ModelParameters, wavelengths: np.ndarray
     ) -> np.ndarray:
         """The reconstruction from the base where the model has it, rolled by the twist."""
-        s = self.setup
-        base = mount_frame(s.configuration, chain.length, parameters.base_tilt)
-        reconstruction = ShapeReconstruction(self.fibre, chain.length, *base)
+        r = fibre_reconstruction(self.fibre, chain.length, self.setup.configuration, parameters)
         arcs = np.append(chain.segment_arcs()[self.segments], chain.length)
-        twist = Calibration(twist_offset=parameters.fibre_twist)
-        return reconstruction.positions_at(wavelengths, arcs, twist)
+        return r.positions_at(wavelengths, arcs, r.calibration)
 
 
 def check_keys(keys: tuple[str, ...], rows: int, source: str) -> None:

@@ -84,8 +84,6 @@ class ContactSettings:
     timestep: float | None = None
 
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
-        # `Physics` leaves collision detection off: these walls are what it is for
-        spec.option.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         if self.timestep is not None:
             spec.option.timestep = self.timestep
         if not self.multiccd:

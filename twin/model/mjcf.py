@@ -134,7 +134,7 @@ class Physics:
     the tube is one serial chain, so its mass matrix is dense and the dense Jacobian is the
     cheaper one (MuJoCo's `auto` picks sparse above 60 DoF); it is one island, so island
     discovery finds nothing; and without phantoms nothing collides, so collision detection is
-    off until a part brings walls (`ContactSettings` turns it back on). The PGS solver would
+    off until a part brings walls (`PhantomPart` turns it back on). The PGS solver would
     be another 15 % off the free tube's step, but with flexures on their stops the tube never
     settles below 1e-8 rad/s, it integrates the stage servo's damping explicitly, and it lets
     the tube sink 0.39 mm into the artery where Newton holds it to 0.005 mm: Newton stays."""

@@ -38,6 +38,8 @@ class PhantomPart:
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
         """Add the phantom as a static body: a visual mesh that collides with nothing, convex
         hulls that collide with the tube only, and sites at the entry and the targets."""
+        # `Physics` leaves collision detection off: these hulls are what it is for
+        spec.option.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         name = self.phantom.name
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.asarray(self.rotation, dtype=float).reshape(-1))

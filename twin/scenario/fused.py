@@ -10,9 +10,10 @@ from typing import Any
 from twin.estimator.fusion import FusionEstimator
 from twin.estimator.model import ModelEstimator
 from twin.loop import Controller, Sensor, SimLoop, effective_rate
+from twin.scenario.model import fibre_reconstruction
 from twin.scenario.parts import Parts
 from twin.scenario.schema import Scenario
-from twin.sensors import Calibration, FbgSensor, Fibre, ShapeReconstruction
+from twin.sensors import FbgSensor, Fibre, ShapeReconstruction
 from twin.sensors.dropout import Dropout
 
 
@@ -31,10 +32,9 @@ def fibre_sensor(parts: Parts, scenario: Scenario) -> FbgSensor:
 def reconstruction_of(parts: Parts, scenario: Scenario) -> ShapeReconstruction:
     """The fibre's shape from the base where the tube is believed mounted (the stage's
     zero), with the fibre's roll as the twin believes it ([model] fibre_twist_deg)."""
-    position, rotation = parts.mount(scenario)
-    twist = Calibration(twist_offset=parts.model_parameters.fibre_twist)
-    return ShapeReconstruction(
-        Fibre.from_design(parts.design), parts.nominal.length, position, rotation, twist
+    fibre = Fibre.from_design(parts.design)
+    return fibre_reconstruction(
+        fibre, parts.nominal.length, scenario.configuration, parts.model_parameters
     )
 
 

@@ -16,6 +16,7 @@ from twin.model.chain import Chain, Fidelity, build_chain
 from twin.model.mjcf import Configuration, tilted_mount
 from twin.quasistatic import QuasiStaticModel
 from twin.quasistatic.kinematics import quat_to_matrix
+from twin.sensors import Calibration, Fibre, ShapeReconstruction
 
 
 @dataclass(frozen=True)
@@ -59,3 +60,13 @@ def mount_frame(
     reconstruction, the fusion, the planner and the controllers share the model's frame."""
     quat, position = tilted_mount(configuration, length, base_tilt)
     return position, quat_to_matrix(quat)
+
+
+def fibre_reconstruction(
+    fibre: Fibre, length: float, configuration: Configuration, parameters: ModelParameters
+) -> ShapeReconstruction:
+    """The fibre's shape as the twin's model believes it: from the base `mount_frame` puts
+    where the believed tilt has it, the cores rolled by the believed twist."""
+    position, rotation = mount_frame(configuration, length, parameters.base_tilt)
+    twist = Calibration(twist_offset=parameters.fibre_twist)
+    return ShapeReconstruction(fibre, length, position, rotation, twist)
