@@ -539,8 +539,14 @@ def test_the_tip_camera_shows_live_in_the_panel_and_its_frustum_rides_on_the_tip
     wait_until(lambda: viewer.snapshot.time > 1.5, timeout=30, what="the stage to push")
     first, where, sim = image.image.copy(), np.array(frustum.position), viewer.snapshot.time
     updates, wall = len(viewer.image_updates), time.perf_counter()
-    # 1 s of simulated time (the stage pushes 10 mm), however long a loaded machine takes.
-    wait_until(lambda: viewer.snapshot.time > sim + 1.0, timeout=60, what="1 s simulated")
+    # 1 s of simulated time (the stage pushes 10 mm), however long a loaded machine takes,
+    # and at least 1 s of wall time: flat out the sim runs 1.6-2.1x, and over a shorter
+    # window one image more than the grid's mean reads as more than FRAME_HZ + 1 a second.
+    wait_until(
+        lambda: viewer.snapshot.time > sim + 1.0 and time.perf_counter() - wall >= 1.0,
+        timeout=60,
+        what="1 s simulated and 1 s of wall time",
+    )
     elapsed = time.perf_counter() - wall
     rate = (len(viewer.image_updates) - updates) / elapsed
     moved = viewer.snapshot.time - sim
