@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import math
 import shutil
+import time
 import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -213,14 +214,24 @@ def test_the_panels_keys_steer_and_another_phantom_reloads_the_session(
     panel.press("I")  # steering keys wait while the autopilot steers
     assert np.allclose(np.degrees(r.controller.steering.angles), (4.0, -2.0))
 
-    panel.refresh(viewer.snapshot)
-    assert panel.phantom.value == "artery" and "heart" in panel.phantom.options
+    # The viewer's GUI thread refreshes the panel (GUI_HZ): wait for it, not call it beside it
+    assert _shown(lambda: panel.phantom.value == "artery" and "heart" in panel.phantom.options)
     panel.select_phantom("heart")
     loaded = viewer.session
     assert loaded is not session and loaded.rehearsal is not None
     assert loaded.scenario.navigated().label == "heart"
     assert loaded.scenario.navigated().placement == "horizontal"  # kept from the artery's
     assert viewer.controls.scenario.value == loaded.scenario.name
-    panel.refresh(viewer.snapshot)
-    assert panel.target.options == ("A", "B", "C")
-    assert [label.text for label in panel._labels] == ["A ▶ steered for", "B ○", "C ○"]
+    assert _shown(lambda: panel.target.options == ("A", "B", "C"))
+    labels = ["A ▶ steered for", "B ○", "C ○"]
+    assert _shown(lambda: [label.text for label in panel._labels] == labels)
+
+
+def _shown(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
+    """Whether `condition` holds within `timeout` s of the GUI thread's refreshes."""
+    end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.02)
+    return True
