@@ -22,25 +22,31 @@ def _check_inside(run, plant) -> None:
     assert run.self_contacts == 0, "the tube collided with itself"
 
 
-@pytest.mark.parametrize(
-    ("placement", "angle_deg"),
-    [("vertical", 45.0), ("horizontal", 45.0), ("horizontal", -45.0)],
-)
+# Steered towards the external branch (negative angles) the tip runs into the fork's divider
+# at the stage's top speed and the stage buckles the tube behind it: the contacts' hard case,
+# swept because where the buckled tube lands changes with a few degrees.
+ANGLES = [
+    ("vertical", 45.0),
+    *(("horizontal", a) for a in (-50.0, -45.0, -40.0, -30.0, 30.0, 45.0, 50.0)),
+]
+
+
+@pytest.mark.parametrize(("placement", "angle_deg"), ANGLES)
 def test_insertion_at_top_speed_stays_in_the_artery(placement: str, angle_deg: float) -> None:
     """Horizontal, the stage starts retracted to HORIZONTAL_START and the field lifts the
-    sagging tip onto the entry's axis while the stage holds, as a user does; steered to
-    −45° the tip runs into the fork's divider on its way to the external branch."""
+    sagging tip onto the entry's axis while the stage holds, as a user does."""
     plant, part, _ = scene("planar", "artery", placement)
     wanted = steering(placement, TURN, angle=math.radians(angle_deg))
     run = insert(plant, part, STAGE_END - plant.stage.start, wanted, 2.0)
     _check_inside(run, plant)
 
 
-@pytest.mark.parametrize("placement", ["vertical", "horizontal"])
-def test_field_stepped_to_its_maximum_in_the_lumen(placement: str) -> None:
+@pytest.mark.parametrize(("placement", "angle_deg"), ANGLES)
+def test_field_stepped_to_its_maximum_in_the_lumen(placement: str, angle_deg: float) -> None:
     plant, part, _ = scene("planar", "artery", placement)
     depth = STAGE_END - 10e-3 - plant.stage.start
-    run = insert(plant, part, depth, steering(placement, TURN), 2.0, step_field_at=1.6)
+    wanted = steering(placement, TURN, angle=math.radians(angle_deg))
+    run = insert(plant, part, depth, wanted, 2.0, step_field_at=1.6)
     _check_inside(run, plant)
     assert pytest.approx(50e-3) == MAX_FIELD
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -59,7 +59,6 @@ class Run:
     contacts: int  # summed over steps
     worst_excess: float  # m, worst segment distance beyond the lumen (−: inside)
     self_contacts: int  # steps with a contact between two tube geoms
-    tips: list[np.ndarray] = field(default_factory=list)
 
     @property
     def step_us(self) -> float:
@@ -187,16 +186,19 @@ def insert(
     lumen and tube-tube contacts counted on every step."""
     model, data = plant.model, plant.data
     coils, calibration = load_coils(), plant.field
-    tube = set(tube_geoms(model).tolist())
+    tube = tube_geoms(model)
     segments = np.array(
         [model.site(names.segment(k)).id for k in range(len(plant.chain.segment_arcs()))]
     )
     steps = round(seconds / plant.timestep)
     control = max(1, round(0.01 / plant.timestep))  # currents updated at 100 Hz
-    contacts = self_contacts = 0
-    worst = -np.inf
+    # What the checks need is copied each step and checked after the run: checked between
+    # the steps, their numpy work would evict MuJoCo's working set from the caches and slow
+    # the steps it times by 13-30 % (measured), which a run does not pay.
+    positions = np.empty((steps, len(segments), 3))
+    pairs = []
+    contacts = 0
     wall = 0.0
-    tips = []
     for n in range(steps):
         t = n * plant.timestep
         if t >= hold:
@@ -213,15 +215,14 @@ def insert(
         plant.step()
         wall += time.perf_counter() - start
         contacts += data.ncon
-        if data.ncon and tube:
-            pairs = data.contact.geom[: data.ncon]
-            if any(a in tube and b in tube for a, b in pairs.tolist()):
-                self_contacts += 1
-        if part is not None:
-            worst = max(worst, float(np.max(lumen_excess(part, data.site_xpos[segments]))))
-        if n % 20 == 0:
-            tips.append(data.site_xpos[model.site(names.TIP).id].copy())
-    return Run(plant, part, wall, steps, contacts, worst, self_contacts, tips)
+        if data.ncon:
+            pairs.append(data.contact.geom[: data.ncon].copy())
+        positions[n] = data.site_xpos[segments]
+    self_contacts = sum(bool(np.isin(p, tube).all(axis=1).any()) for p in pairs)
+    worst = -np.inf
+    if part is not None:
+        worst = max(float(np.max(lumen_excess(part, p))) for p in positions)
+    return Run(plant, part, wall, steps, contacts, worst, self_contacts)
 
 
 def steering(

@@ -46,38 +46,45 @@ def _data_bits(fields: str) -> int:
 
 @dataclass(frozen=True)
 class ContactSettings:
-    """Contact settings of phantom scenes, on every geom that collides (the tube's and the
-    phantoms' colliders; only phantom scenes include this part).
+    """Contact settings of phantom scenes, on every geom that collides (the tube's colliders
+    and magnets, the phantoms' hulls; only phantom scenes include this part).
 
     Measured with `twin bench phantom` and tests/test_contacts.py (combined tube, stage at
     100 mm/s, 5 ms step): MuJoCo's defaults let the tube sink 0.65-1.7 mm into the hulls
-    (about the stage's 0.5 mm per step times the 20 ms contact time constant); a 0.3 mm
-    margin with a 10 ms time constant keeps the vertical insertion at 0 mm penetration and
-    ~1.8 mm inside the lumen, at no measurable cost, but horizontal, steered towards the
-    external branch, the tip runs into the fork's divider at 100 mm/s and sinks 0.75 mm
-    (spherical 1.36 mm). A 5 ms time constant (one step; the scenes run with `refsafe` off,
-    so MuJoCo does not clamp it to two) holds that to 0.32 mm (spherical 0.26 mm) and leaves
-    the other cases at 0-0.08 mm, with no warnings. `speculative` contacts are slower
-    (2-5x) and their contact `dist` is a time of impact, not a depth, so the wall-depth
-    sensor reads nonsense with them: off. `multiccd` stays on (MuJoCo 4's default).
+    (about the stage's 0.5 mm per step times the 20 ms contact time constant). A margin
+    starts the contact force before the surfaces meet, and a 5 ms time constant (one step;
+    the scenes run with `refsafe` off, so MuJoCo does not clamp it to two) stops the tube
+    within it. The hard case is horizontal, steered towards the external branch: the tip
+    runs into the fork's divider at 100 mm/s and the stage buckles the tube behind it. A
+    sweep of that insertion steered -50° to +50°, with and without the field stepped to
+    50 mT (the tests' cases), found with a 0.3 mm margin and impedance 0.9-0.95 up to
+    0.55 mm with a collider on every link, 0.93 mm with one for two links (fewer contacts
+    share the push); this 0.4 mm margin and impedance 0.95-0.99 hold it to 0.36 mm (planar)
+    and 0.31 mm (spherical), and 0 mm on the bench's rows. The margin is where the walls
+    begin to push: the tube's centreline keeps ~0.2 mm further from them than with 0.3 mm
+    (1.98 against 1.76 mm inside the lumen radius, vertically). `speculative` contacts are
+    slower (2-5x) and their contact `dist` is a time of impact, not a depth, so the
+    wall-depth sensor reads nonsense with them: off. `multiccd` stays on (MuJoCo 4's
+    default).
 
     What contacts cost (planar, horizontal artery, the bench's dearest row; MuJoCo timers):
-    ~265 us per mj_step against ~83 us in free space. Collision takes ~124 us (broad phase
-    ~19, narrow ~105: the midphase hands the narrow phase ~190 capsule-hull pairs a step for
-    ~7 contacts, the 3 mm tube being close to every hull of a 4-7 mm lumen), the solver 76 us
-    against 32 (2.6 Newton iterations over ~55 rows against 1.2 over ~47). What does not take
-    it down: ccd_iterations 10 / tolerance 1e-4; margins below 0.3 mm (0.05 mm: -5 %, and the
-    tube sinks 0.53 mm); solver iterations 10 / tolerance 1e-6; elliptic cones (slower);
-    the hulls split into bodies of 12-96 (narrow phase unchanged, broad phase up); 6 sectors
-    a ring. multiccd off saves ~7 % and 8 sectors a ring ~12 %, but the tube then sinks
-    0.14 / 0.22 mm into a wall, and its segments reach 0.3-0.4 mm further out of the lumen's
-    middle; the midphase off costs +60 %; rings merged into longer hulls intrude into the
-    lumen. Fewer tube bodies against the hulls is what would take it down."""
+    ~215 us per mj_step against ~83 us in free space. Collision takes ~87 us (broad phase
+    ~16, narrow ~71: the 3 mm tube is close to every hull of a 4-7 mm lumen, and the
+    midphase hands the narrow phase every collider-hull pair whose boxes come within the
+    margins), the solver 68 us against 32 (2.7 Newton iterations over ~6 contacts). One
+    collider for two links (`mjcf.COLLIDER_LINKS`) and these settings took it from ~271 us
+    (collision 124, narrow phase 105, solver 77) with a collider on every link. What does
+    not take it down: ccd_iterations 10 / tolerance 1e-4; solver iterations 10 / tolerance
+    1e-6; elliptic cones (slower); the hulls split into bodies of 12-96 (narrow phase
+    unchanged, broad phase up); 6 sectors a ring. multiccd off saves ~7 % and 8 sectors a
+    ring ~12 %, but the tube then sinks 0.14 / 0.22 mm into a wall, and its segments reach
+    0.3-0.4 mm further out of the lumen's middle; the midphase off costs +60 %; rings merged
+    into longer hulls intrude into the lumen."""
 
-    margin: float = 0.3e-3
+    margin: float = 0.4e-3
     gap: float = 0.0
     solref: tuple[float, float] = (0.005, 1.0)
-    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
     friction: float = 0.3
     multiccd: bool = True
     speculative: bool = False

@@ -39,8 +39,18 @@ LIMIT_SOLIMP = (0.99, 0.9999, 1e-4, 0.5, 2.0)
 
 TUBE_RGBA = (0.75, 0.77, 0.80, 1.0)
 MAGNET_RGBA = (0.75, 0.1, 0.1, 1.0)
+COLLIDER_RGBA = (0.3, 0.6, 0.9, 0.3)
 # Tube geoms collide with the environment (phantoms) but never with each other.
 TUBE_CONTYPE, TUBE_CONAFFINITY = 1, 2
+# Geoms that collide and are not drawn (the tube's colliders, a phantom's hulls): MuJoCo's
+# renderers show groups 0-2 by default, and the viewer shows this one only when asked.
+COLLIDER_GROUP = 3
+# Each link is drawn as its own capsule, but one collider capsule spans this many links along
+# the first one's axis. A flexure bends at most θ_max (1.36° in the shipped designs), so a
+# collider strays at most L·θ_max ≈ 0.04 mm from the tube it stands for
+# (tests/test_model_colliders.py), and the narrow phase sees half as many tube geoms near a
+# wall: `twin bench phantom`'s planar horizontal insertion 15 -> 22x real time.
+COLLIDER_LINKS = 2
 
 
 @dataclass(frozen=True)
@@ -225,18 +235,22 @@ class Tube:
                 name=names.link(j), pos=[starts[j] - starts[j - 1], 0, 0] if j else [0, 0, 0]
             )
             _add_inertial(body, link.mass, link.com, link.inertia)
-            length = 2 * link.com
             body.add_geom(
                 name=names.link(j),
-                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                size=[chain.radius, length / 2, 0],
-                pos=[length / 2, 0, 0],
-                quat=[math.sqrt(0.5), 0, math.sqrt(0.5), 0],
-                rgba=TUBE_RGBA,
-                contype=TUBE_CONTYPE,
-                conaffinity=TUBE_CONAFFINITY,
+                contype=0,
+                conaffinity=0,
                 group=1,
+                **_capsule(chain.radius, 2 * link.com, TUBE_RGBA),
             )
+            if j % COLLIDER_LINKS == 0:
+                span = sum(2 * other.com for other in chain.links[j : j + COLLIDER_LINKS])
+                body.add_geom(
+                    name=names.collider(j),
+                    contype=TUBE_CONTYPE,
+                    conaffinity=TUBE_CONAFFINITY,
+                    group=COLLIDER_GROUP,
+                    **_capsule(chain.radius, span, COLLIDER_RGBA),
+                )
             if j:
                 _add_flexure_joints(body, chain.flexures[j - 1], j - 1, self.fidelity, alpha)
             parent = body
@@ -265,6 +279,17 @@ class Tube:
             xyaxes=[0, -1, 0, 0, 0, 1],
             fovy=math.degrees(chain.camera_fov),  # MuJoCo takes fovy in degrees, always
         )
+
+
+def _capsule(radius: float, length: float, rgba: tuple[float, ...]) -> dict:
+    """A capsule geom's shape along the body's x from its origin over `length`."""
+    return {
+        "type": mujoco.mjtGeom.mjGEOM_CAPSULE,
+        "size": [radius, length / 2, 0],
+        "pos": [length / 2, 0, 0],
+        "quat": [math.sqrt(0.5), 0, math.sqrt(0.5), 0],
+        "rgba": rgba,
+    }
 
 
 def _add_centreline_sites(spec: mujoco.MjSpec, chain: Chain) -> None:

@@ -17,8 +17,14 @@ WALL_DEPTH = "wall_depth"  # contact sensor: the deepest tube-wall contact
 
 
 def link(j: int) -> str:
-    """Body (and its capsule geom) of link j: 0 is the base link, 2N the last."""
+    """Body (and its drawn capsule geom) of link j: 0 is the base link, 2N the last."""
     return f"link{j:02d}"
+
+
+def collider(j: int) -> str:
+    """Capsule geom on link j that collides for it and the links after it up to the next
+    collider (`mjcf.COLLIDER_LINKS`)."""
+    return f"collider{j:02d}"
 
 
 def segment(k: int) -> str:

@@ -7,7 +7,14 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twin.model.mjcf import TUBE_CONAFFINITY, TUBE_CONTYPE, Configuration, mount_rotation
+from twin.model.mjcf import (
+    COLLIDER_GROUP,
+    COLLIDER_RGBA,
+    TUBE_CONAFFINITY,
+    TUBE_CONTYPE,
+    Configuration,
+    mount_rotation,
+)
 from twin.phantoms import names
 from twin.phantoms.library import Phantom, Placement
 
@@ -16,10 +23,9 @@ from twin.phantoms.library import Phantom, Placement
 PHANTOM_CONTYPE, PHANTOM_CONAFFINITY = TUBE_CONAFFINITY, 0
 assert PHANTOM_CONTYPE & TUBE_CONAFFINITY and not PHANTOM_CONTYPE & TUBE_CONTYPE
 WALL_RGBA = (0.85, 0.45, 0.42, 1.0)  # a lumen-wall pink the tip camera's LED shows
-HULL_RGBA = (0.3, 0.6, 0.9, 0.3)
 TARGET_RGBA = (0.1, 0.8, 0.2, 1.0)
 TARGET_RADIUS = 0.6e-3
-VISUAL_GROUP, HULL_GROUP = 2, 3  # the hulls are hidden by default in MuJoCo's viewers
+VISUAL_GROUP = 2
 ENTRY_GAP = 1e-3  # m between the tip at rest and the entry
 
 
@@ -67,8 +73,8 @@ class PhantomPart:
                 meshname=names.hull_mesh(name, k),
                 contype=PHANTOM_CONTYPE,
                 conaffinity=PHANTOM_CONAFFINITY,
-                group=HULL_GROUP,
-                rgba=HULL_RGBA,
+                group=COLLIDER_GROUP,
+                rgba=COLLIDER_RGBA,
                 density=0,
             )
         body.add_site(

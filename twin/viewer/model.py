@@ -21,7 +21,8 @@ import viser
 from mjviser import ViserMujocoScene
 from mjviser.conversions import get_body_name, group_geoms_by_visual_compat, is_fixed_body
 
-COLLIDERS = 3  # geom group of collision-only geoms (a phantom's convex hulls)
+from twin.model.mjcf import COLLIDER_GROUP
+
 HIDDEN = 5  # a geom group mjviser hides: the sites, markers for code and not parts
 # Where mjviser puts its nodes: removed with everything under them when a scene is replaced.
 ROOTS = ("/fixed_bodies", "/bodies", "/hull", "/decor")
@@ -73,7 +74,7 @@ class ModelDrawing:
 
     def show_colliders(self, shown: bool) -> None:
         # What mjviser's own "G3" checkbox does (create_groups_gui).
-        self._scene.geom_groups_visible[COLLIDERS] = shown
+        self._scene.geom_groups_visible[COLLIDER_GROUP] = shown
         self._scene._sync_visibilities()
 
     def node_name(self, geom: str) -> str | None:

@@ -10,406 +10,437 @@
       <geom name="holder" size="0.002 0.004 0.004" pos="-0.002 0 0" type="box" contype="0" conaffinity="0" rgba="0.3 0.3 0.35 1"/>
       <body name="link00">
         <inertial pos="0.000416667 0 0" mass="2.30584e-05" diaginertia="2.8823e-11 1.57459e-11 1.57459e-11"/>
-        <geom name="link00" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+        <geom name="link00" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+        <geom name="collider00" size="0.0015 0.00125" pos="0.00125 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
         <body name="link01" pos="0.000833333 0 0">
           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
           <joint name="f00_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
           <joint name="f00_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
           <joint name="f00_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-          <geom name="link01" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+          <geom name="link01" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
           <body name="link02" pos="0.00166667 0 0">
             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
             <joint name="f01_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
             <joint name="f01_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
             <joint name="f01_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-            <geom name="link02" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+            <geom name="link02" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+            <geom name="collider02" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
             <site name="segment00" size="0.0002" pos="0.000833333 0 0"/>
             <body name="link03" pos="0.00166667 0 0">
               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
               <joint name="f02_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
               <joint name="f02_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
               <joint name="f02_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-              <geom name="link03" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+              <geom name="link03" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
               <site name="fbg0" size="0.0002" pos="0.000833333 0 0"/>
               <body name="link04" pos="0.00166667 0 0">
                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                 <joint name="f03_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                 <joint name="f03_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                 <joint name="f03_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                <geom name="link04" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                <geom name="link04" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                <geom name="collider04" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                 <site name="segment01" size="0.0002" pos="0.000833333 0 0"/>
                 <body name="link05" pos="0.00166667 0 0">
                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                   <joint name="f04_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                   <joint name="f04_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                   <joint name="f04_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                  <geom name="link05" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                  <geom name="link05" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                   <body name="link06" pos="0.00166667 0 0">
                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                     <joint name="f05_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                     <joint name="f05_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                     <joint name="f05_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                    <geom name="link06" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                    <geom name="link06" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                    <geom name="collider06" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                     <site name="segment02" size="0.0002" pos="0.000833333 0 0"/>
                     <body name="link07" pos="0.00166667 0 0">
                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                       <joint name="f06_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                       <joint name="f06_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                       <joint name="f06_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                      <geom name="link07" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                      <geom name="link07" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                       <body name="link08" pos="0.00166667 0 0">
                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                         <joint name="f07_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                         <joint name="f07_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                         <joint name="f07_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                        <geom name="link08" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                        <geom name="link08" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                        <geom name="collider08" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                         <site name="segment03" size="0.0002" pos="0.000833333 0 0"/>
                         <body name="link09" pos="0.00166667 0 0">
                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                           <joint name="f08_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                           <joint name="f08_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                           <joint name="f08_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                          <geom name="link09" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                          <geom name="link09" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                           <site name="fbg1" size="0.0002" pos="0.000833333 0 0"/>
                           <body name="link10" pos="0.00166667 0 0">
                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                             <joint name="f09_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                             <joint name="f09_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                             <joint name="f09_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                            <geom name="link10" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                            <geom name="link10" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                            <geom name="collider10" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                             <site name="segment04" size="0.0002" pos="0.000833333 0 0"/>
                             <body name="link11" pos="0.00166667 0 0">
                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                               <joint name="f10_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                               <joint name="f10_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                               <joint name="f10_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                              <geom name="link11" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                              <geom name="link11" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                               <body name="link12" pos="0.00166667 0 0">
                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                 <joint name="f11_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                 <joint name="f11_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                 <joint name="f11_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                <geom name="link12" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                <geom name="link12" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                <geom name="collider12" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                 <site name="segment05" size="0.0002" pos="0.000833333 0 0"/>
                                 <body name="link13" pos="0.00166667 0 0">
                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                   <joint name="f12_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                   <joint name="f12_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                   <joint name="f12_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                  <geom name="link13" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                  <geom name="link13" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                   <body name="link14" pos="0.00166667 0 0">
                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                     <joint name="f13_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                     <joint name="f13_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                     <joint name="f13_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                    <geom name="link14" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                    <geom name="link14" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                    <geom name="collider14" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                     <site name="segment06" size="0.0002" pos="0.000833333 0 0"/>
                                     <body name="link15" pos="0.00166667 0 0">
                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                       <joint name="f14_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                       <joint name="f14_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                       <joint name="f14_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                      <geom name="link15" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                      <geom name="link15" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                       <site name="fbg2" size="0.0002" pos="0.000833333 0 0"/>
                                       <body name="link16" pos="0.00166667 0 0">
                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                         <joint name="f15_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                         <joint name="f15_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                         <joint name="f15_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                        <geom name="link16" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                        <geom name="link16" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                        <geom name="collider16" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                         <site name="segment07" size="0.0002" pos="0.000833333 0 0"/>
                                         <body name="link17" pos="0.00166667 0 0">
                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                           <joint name="f16_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                           <joint name="f16_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                           <joint name="f16_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                          <geom name="link17" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                          <geom name="link17" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                           <body name="link18" pos="0.00166667 0 0">
                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                             <joint name="f17_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                             <joint name="f17_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                             <joint name="f17_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                            <geom name="link18" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                            <geom name="link18" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                            <geom name="collider18" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                             <site name="segment08" size="0.0002" pos="0.000833333 0 0"/>
                                             <body name="link19" pos="0.00166667 0 0">
                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                               <joint name="f18_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                               <joint name="f18_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                               <joint name="f18_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                              <geom name="link19" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                              <geom name="link19" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                               <body name="link20" pos="0.00166667 0 0">
                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                 <joint name="f19_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                 <joint name="f19_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                 <joint name="f19_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                <geom name="link20" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                <geom name="link20" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                <geom name="collider20" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                 <site name="segment09" size="0.0002" pos="0.000833333 0 0"/>
                                                 <body name="link21" pos="0.00166667 0 0">
                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                   <joint name="f20_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                   <joint name="f20_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                   <joint name="f20_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                  <geom name="link21" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                  <geom name="link21" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                   <site name="fbg3" size="0.0002" pos="0.000833333 0 0"/>
                                                   <body name="link22" pos="0.00166667 0 0">
                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                     <joint name="f21_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                     <joint name="f21_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                     <joint name="f21_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                    <geom name="link22" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                    <geom name="link22" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                    <geom name="collider22" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                     <site name="segment10" size="0.0002" pos="0.000833333 0 0"/>
                                                     <body name="link23" pos="0.00166667 0 0">
                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                       <joint name="f22_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                       <joint name="f22_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                       <joint name="f22_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                      <geom name="link23" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                      <geom name="link23" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                       <body name="link24" pos="0.00166667 0 0">
                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                         <joint name="f23_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                         <joint name="f23_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                         <joint name="f23_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                        <geom name="link24" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                        <geom name="link24" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                        <geom name="collider24" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                         <site name="segment11" size="0.0002" pos="0.000833333 0 0"/>
                                                         <body name="link25" pos="0.00166667 0 0">
                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                           <joint name="f24_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                           <joint name="f24_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                           <joint name="f24_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                          <geom name="link25" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                          <geom name="link25" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                           <body name="link26" pos="0.00166667 0 0">
                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                             <joint name="f25_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                             <joint name="f25_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                             <joint name="f25_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                            <geom name="link26" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                            <geom name="link26" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                            <geom name="collider26" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                             <site name="segment12" size="0.0002" pos="0.000833333 0 0"/>
                                                             <body name="link27" pos="0.00166667 0 0">
                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                               <joint name="f26_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                               <joint name="f26_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                               <joint name="f26_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                              <geom name="link27" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                              <geom name="link27" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                               <site name="fbg4" size="0.0002" pos="0.000833333 0 0"/>
                                                               <body name="link28" pos="0.00166667 0 0">
                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                 <joint name="f27_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                 <joint name="f27_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                 <joint name="f27_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                <geom name="link28" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                <geom name="link28" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                <geom name="collider28" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                 <site name="segment13" size="0.0002" pos="0.000833333 0 0"/>
                                                                 <body name="link29" pos="0.00166667 0 0">
                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                   <joint name="f28_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                   <joint name="f28_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                   <joint name="f28_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                  <geom name="link29" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                  <geom name="link29" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                   <body name="link30" pos="0.00166667 0 0">
                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                     <joint name="f29_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                     <joint name="f29_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                     <joint name="f29_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                    <geom name="link30" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                    <geom name="link30" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                    <geom name="collider30" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                     <site name="segment14" size="0.0002" pos="0.000833333 0 0"/>
                                                                     <body name="link31" pos="0.00166667 0 0">
                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                       <joint name="f30_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                       <joint name="f30_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                       <joint name="f30_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                      <geom name="link31" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                      <geom name="link31" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                       <body name="link32" pos="0.00166667 0 0">
                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                         <joint name="f31_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                         <joint name="f31_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                         <joint name="f31_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                        <geom name="link32" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                        <geom name="link32" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                        <geom name="collider32" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                         <site name="segment15" size="0.0002" pos="0.000833333 0 0"/>
                                                                         <body name="link33" pos="0.00166667 0 0">
                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                           <joint name="f32_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                           <joint name="f32_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                           <joint name="f32_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                          <geom name="link33" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                          <geom name="link33" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                           <site name="fbg5" size="0.0002" pos="0.000833333 0 0"/>
                                                                           <body name="link34" pos="0.00166667 0 0">
                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                             <joint name="f33_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                             <joint name="f33_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                             <joint name="f33_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                            <geom name="link34" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                            <geom name="link34" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                            <geom name="collider34" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                             <site name="segment16" size="0.0002" pos="0.000833333 0 0"/>
                                                                             <body name="link35" pos="0.00166667 0 0">
                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                               <joint name="f34_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                               <joint name="f34_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                               <joint name="f34_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                              <geom name="link35" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                              <geom name="link35" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                               <body name="link36" pos="0.00166667 0 0">
                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                 <joint name="f35_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                 <joint name="f35_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                 <joint name="f35_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                <geom name="link36" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                <geom name="link36" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                <geom name="collider36" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                 <site name="segment17" size="0.0002" pos="0.000833333 0 0"/>
                                                                                 <body name="link37" pos="0.00166667 0 0">
                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                   <joint name="f36_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                   <joint name="f36_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                   <joint name="f36_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                  <geom name="link37" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                  <geom name="link37" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                   <body name="link38" pos="0.00166667 0 0">
                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                     <joint name="f37_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                     <joint name="f37_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                     <joint name="f37_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                    <geom name="link38" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                    <geom name="link38" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                    <geom name="collider38" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                     <site name="segment18" size="0.0002" pos="0.000833333 0 0"/>
                                                                                     <body name="link39" pos="0.00166667 0 0">
                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                       <joint name="f38_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                       <joint name="f38_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                       <joint name="f38_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                      <geom name="link39" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                      <geom name="link39" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                       <site name="fbg6" size="0.0002" pos="0.000833333 0 0"/>
                                                                                       <body name="link40" pos="0.00166667 0 0">
                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                         <joint name="f39_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                         <joint name="f39_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                         <joint name="f39_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                        <geom name="link40" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                        <geom name="link40" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                        <geom name="collider40" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                         <site name="segment19" size="0.0002" pos="0.000833333 0 0"/>
                                                                                         <body name="link41" pos="0.00166667 0 0">
                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                           <joint name="f40_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                           <joint name="f40_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                           <joint name="f40_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                          <geom name="link41" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                          <geom name="link41" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                           <body name="link42" pos="0.00166667 0 0">
                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                             <joint name="f41_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                             <joint name="f41_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                             <joint name="f41_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                            <geom name="link42" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                            <geom name="link42" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                            <geom name="collider42" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                             <site name="segment20" size="0.0002" pos="0.000833333 0 0"/>
                                                                                             <body name="link43" pos="0.00166667 0 0">
                                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                               <joint name="f42_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                               <joint name="f42_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                               <joint name="f42_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                              <geom name="link43" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                              <geom name="link43" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                               <body name="link44" pos="0.00166667 0 0">
                                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                 <joint name="f43_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                 <joint name="f43_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                 <joint name="f43_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                <geom name="link44" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                <geom name="link44" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                <geom name="collider44" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                 <site name="segment21" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                 <body name="link45" pos="0.00166667 0 0">
                                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                   <joint name="f44_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                   <joint name="f44_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                   <joint name="f44_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                  <geom name="link45" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                  <geom name="link45" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                   <site name="fbg7" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                   <body name="link46" pos="0.00166667 0 0">
                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                     <joint name="f45_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                     <joint name="f45_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                     <joint name="f45_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                    <geom name="link46" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                    <geom name="link46" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                    <geom name="collider46" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                     <site name="segment22" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                     <body name="link47" pos="0.00166667 0 0">
                                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                       <joint name="f46_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                       <joint name="f46_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                       <joint name="f46_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                      <geom name="link47" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                      <geom name="link47" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                       <body name="link48" pos="0.00166667 0 0">
                                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                         <joint name="f47_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                         <joint name="f47_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                         <joint name="f47_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                        <geom name="link48" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                        <geom name="link48" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                        <geom name="collider48" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                         <site name="segment23" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                         <body name="link49" pos="0.00166667 0 0">
                                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                           <joint name="f48_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                           <joint name="f48_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                           <joint name="f48_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                          <geom name="link49" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                          <geom name="link49" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                           <body name="link50" pos="0.00166667 0 0">
                                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                             <joint name="f49_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                             <joint name="f49_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                             <joint name="f49_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                            <geom name="link50" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                            <geom name="link50" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                            <geom name="collider50" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                             <site name="segment24" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                             <body name="link51" pos="0.00166667 0 0">
                                                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                               <joint name="f50_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                               <joint name="f50_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                               <joint name="f50_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                              <geom name="link51" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                              <geom name="link51" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                               <site name="fbg8" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                               <body name="link52" pos="0.00166667 0 0">
                                                                                                                 <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                 <joint name="f51_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                                 <joint name="f51_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                 <joint name="f51_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                <geom name="link52" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                <geom name="link52" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                <geom name="collider52" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                                 <site name="segment25" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                 <body name="link53" pos="0.00166667 0 0">
                                                                                                                   <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                   <joint name="f52_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                                   <joint name="f52_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                                   <joint name="f52_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                  <geom name="link53" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                  <geom name="link53" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                                   <body name="link54" pos="0.00166667 0 0">
                                                                                                                     <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                     <joint name="f53_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                                     <joint name="f53_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                     <joint name="f53_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                    <geom name="link54" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                    <geom name="link54" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                    <geom name="collider54" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                                     <site name="segment26" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                     <body name="link55" pos="0.00166667 0 0">
                                                                                                                       <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                       <joint name="f54_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                                       <joint name="f54_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                                       <joint name="f54_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                      <geom name="link55" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                      <geom name="link55" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                                       <body name="link56" pos="0.00166667 0 0">
                                                                                                                         <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                         <joint name="f55_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                                         <joint name="f55_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                         <joint name="f55_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                        <geom name="link56" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                        <geom name="link56" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                        <geom name="collider56" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                                         <site name="segment27" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                         <body name="link57" pos="0.00166667 0 0">
                                                                                                                           <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                           <joint name="f56_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                                           <joint name="f56_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                                           <joint name="f56_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                          <geom name="link57" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                          <geom name="link57" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                                           <site name="fbg9" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                           <body name="link58" pos="0.00166667 0 0">
                                                                                                                             <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                             <joint name="f57_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                                             <joint name="f57_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                             <joint name="f57_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                            <geom name="link58" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                            <geom name="link58" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                            <geom name="collider58" size="0.0015 0.00166667" pos="0.00166667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                                             <site name="segment28" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                             <body name="link59" pos="0.00166667 0 0">
                                                                                                                               <inertial pos="0.000833333 0 0" mass="4.61168e-05" diaginertia="5.7646e-11 3.94982e-11 3.94982e-11"/>
                                                                                                                               <joint name="f58_beta" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735" axis="0 1 0"/>
                                                                                                                               <joint name="f58_gamma" stiffness="0.677419" armature="1e-07" damping="0.254371"/>
                                                                                                                               <joint name="f58_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                              <geom name="link59" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                              <geom name="link59" size="0.0015 0.000833333" pos="0.000833333 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
                                                                                                                               <body name="link60" pos="0.00166667 0 0">
                                                                                                                                 <inertial pos="0.000416667 0 0" mass="2.30584e-05" diaginertia="2.8823e-11 1.57459e-11 1.57459e-11"/>
                                                                                                                                 <joint name="f59_beta" stiffness="0.677419" armature="1e-07" damping="0.254371" axis="0 1 0"/>
                                                                                                                                 <joint name="f59_gamma" solreflimit="0.0001" solimplimit="0.99 0.9999 0.0001" stiffness="0.00243871" range="-0.0236919 0.0236919" armature="1e-07" damping="0.000915735"/>
                                                                                                                                 <joint name="f59_alpha" stiffness="0.248123" armature="1e-07" damping="0.0931703" axis="1 0 0"/>
-                                                                                                                                <geom name="link60" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                                <geom name="link60" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.75 0.77 0.8 1"/>
+                                                                                                                                <geom name="collider60" size="0.0015 0.000416667" pos="0.000416667 0 0" quat="0.707107 0 0.707107 0" type="capsule" conaffinity="2" group="3" rgba="0.3 0.6 0.9 0.3"/>
                                                                                                                                 <site name="segment29" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                                 <site name="tip" size="0.0002" pos="0.000833333 0 0"/>
                                                                                                                                 <camera name="tip_camera" quat="-0.5 -0.5 0.5 0.5" pos="0.00283333 0 0" fovy="90"/>
