@@ -57,6 +57,15 @@ def test_spherical_insertion_never_self_collides() -> None:
     _check_inside(run, plant)
 
 
+@pytest.mark.parametrize("angle_deg", [-50.0, -45.0])
+def test_spherical_jam_into_the_fork_stays_in_the_artery(angle_deg: float) -> None:
+    """The two hardest cases of the spherical sweep (`ContactSettings`)."""
+    plant, part, _ = scene("spherical", "artery", "horizontal")
+    wanted = steering("horizontal", TURN, angle=math.radians(angle_deg))
+    run = insert(plant, part, STAGE_END - plant.stage.start, wanted, 2.0)
+    _check_inside(run, plant)
+
+
 def test_hulls_agree_with_the_mesh_sdf_oracle() -> None:
     """A short insertion (1.5 s simulated, 40 mm): the SDF runs at ~0.3x real time."""
     tips = []
