@@ -68,10 +68,11 @@ class ContactSettings:
     default).
 
     What contacts cost (planar, horizontal artery, the bench's dearest row; MuJoCo timers):
-    ~215 us per mj_step against ~83 us in free space. Collision takes ~87 us (broad phase
-    ~16, narrow ~71: the 3 mm tube is close to every hull of a 4-7 mm lumen, and the
+    ~200-215 us per mj_step against ~75 us in free space. Collision takes ~80-87 us (broad
+    phase ~15, narrow ~63-71: the 3 mm tube is close to every hull of a 4-7 mm lumen, and the
     midphase hands the narrow phase every collider-hull pair whose boxes come within the
-    margins), the solver 68 us against 32 (2.7 Newton iterations over ~6 contacts). One
+    margins), the solver 66-68 us against 31 (2.7 Newton iterations over ~6 contacts, 1.2
+    free). One
     collider for two links (`mjcf.COLLIDER_LINKS`) and these settings took it from ~271 us
     (collision 124, narrow phase 105, solver 77) with a collider on every link. What does
     not take it down: ccd_iterations 10 / tolerance 1e-4; solver iterations 10 / tolerance
