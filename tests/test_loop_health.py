@@ -5,10 +5,12 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from twin.loop import period_steps
+from twin.loop import SimLoop, period_steps
 from twin.paths import SCENARIOS
+from twin.plant.plant import PAST_STOP
 from twin.scenario.build import build_loop
 from twin.scenario.schema import Scenario, Schedule, load_scenario
 
@@ -83,3 +85,62 @@ def test_a_bounded_loop_keeps_only_its_latest_samples() -> None:
     assert len(loop.samples) == 5
     assert loop.samples[-1].truth.time == pytest.approx(1.95)
     assert loop.health.ticks == 40  # the health still counts every tick
+
+
+def ramped(configuration: str, seconds: float, field_mT: tuple[float, float, float]) -> Scenario:
+    """The tube's field ramped from 0 to `field_mT` (world x, y, z) in `seconds`, every
+    physics step a control tick (so every step the stops see is recorded)."""
+    return Scenario(
+        name="ramped",
+        configuration=configuration,  # type: ignore[arg-type]
+        magnets=2,
+        duration_s=2.0,
+        control=Schedule(kind="field", points=[[0.0, 0.0, 0.0, 0.0], [seconds, *field_mT]]),
+        rates={"control_hz": 200},  # type: ignore[arg-type]
+    )
+
+
+def excursions_past_the_stops(loop: SimLoop) -> list[np.ndarray]:
+    """Run `loop`; the physics steps (indices) beyond PAST_STOP, in runs of consecutive ones."""
+    plant, ratios = loop.plant, []
+    step = plant.step
+
+    def recorded() -> None:
+        step()
+        ratios.append(plant.stop_ratio())
+
+    plant.step = recorded  # type: ignore[method-assign]
+    loop.run(2.0)
+    past = np.flatnonzero(np.array(ratios) > PAST_STOP)
+    return np.split(past, np.flatnonzero(np.diff(past) > 1) + 1) if len(past) else []
+
+
+def test_a_flexure_arriving_on_its_stop_overshoots_for_one_step_and_that_is_no_trouble() -> None:
+    """MuJoCo adds a joint's limit row only once it is past its range: a flexure arriving at
+    ω is ω·dt past its stop on that step and back on it the next. The lift swings the
+    horizontal tube's flexures onto their stops one after another."""
+    loop = build_loop(ramped("horizontal", 0.5, (0.0, 0.0, 40.0)))
+    plant = loop.plant
+    runs = excursions_past_the_stops(loop)
+    assert len(runs) >= 10 and all(len(r) == 1 for r in runs)
+    worst = max(s.truth.stop_ratio for s in loop.samples)
+    assert 1.05 < worst < 1.15  # 2.3 mrad on a 23.7 mrad stop: one 5 ms step at ~0.5 rad/s
+    # within its stop a step before: it arrived on the tick's step
+    past = [s for s in loop.samples if s.truth.stop_ratio > PAST_STOP]
+    assert all(plant.stop_ratio(s.truth.qpos) <= PAST_STOP for s in past)
+    health = loop.health
+    assert health.stop_arrival_ticks == len(runs) and health.past_stop_ticks == 0
+    assert loop.health.as_dict()["ok"]
+
+
+def test_a_flexure_that_stays_past_its_stop_is_trouble() -> None:
+    """Hanging, a 20 mT field swung in over 0.5 s slams flexures 11 % past their stops for
+    several steps running: no arrival, and the health says so."""
+    loop = build_loop(ramped("vertical", 0.5, (0.0, 20.0, 0.0)))
+    runs = excursions_past_the_stops(loop)
+    assert max(len(r) for r in runs) > 3
+    health = loop.health.as_dict()
+    assert not health["ok"] and any("past their stops" in p for p in health["problems"])
+    # every step of a run of several is a tick past its stop; a run of one is an arrival
+    assert loop.health.past_stop_ticks == sum(len(r) for r in runs if len(r) > 1)
+    assert loop.health.stop_arrival_ticks == sum(len(r) == 1 for r in runs)

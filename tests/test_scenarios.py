@@ -77,13 +77,7 @@ def test_all_scenarios_write_table_two(all_runs: Path) -> None:
         health = metrics["health"]
         if "navigation" in metrics:
             assert f"| {path.stem} | " in table.split("## Navigation")[1]
-            # Lifting the horizontal 100 mm tube into a lumen takes 50 mT with it on its
-            # stops under its weight: flexures overshoot them by up to ~3 % on a few ticks
-            # (reported in the health, never hidden); nothing else may go wrong.
-            assert all(p.startswith("flexures past their stops") for p in health["problems"])
-            assert health["past_stop_fraction"] < 0.03 and health["worst_stop_ratio"] < 1.05
-        else:
-            assert health["ok"], (path.stem, health)
+        assert health["ok"], (path.stem, health)
         assert not metrics["tolerance_failures"]
     assert "TROUBLE" not in table
 

@@ -237,6 +237,8 @@ class Health:
     stopped: str = ""  # why the run ended early, if it did
     on_stop_ticks: int = 0
     past_stop_ticks: int = 0
+    # past PAST_STOP on the tick's physics step alone: arriving on a stop (`plant.PAST_STOP`)
+    stop_arrival_ticks: int = 0
     worst_stop_ratio: float = 0.0
     non_finite: bool = False
     mujoco_warnings: dict[str, int] = field(default_factory=dict)
@@ -279,6 +281,7 @@ class Health:
             "unconverged_fraction": self.unconverged_ticks / ticks,
             "on_stop_fraction": self.on_stop_ticks / ticks,
             "past_stop_fraction": self.past_stop_ticks / ticks,
+            "stop_arrival_fraction": self.stop_arrival_ticks / ticks,
             "worst_stop_ratio": self.worst_stop_ratio,
             "real_time_factor": self.sim_seconds / self.wall_seconds if self.wall_seconds else 0.0,
             "rates_hz": dict(self.rates),
@@ -353,6 +356,7 @@ class SimLoop:
             sensor.reset()
         self._step = 0
         self._paused: Decision | None = None
+        self._arriving = False  # the last tick was past a stop: see whether it stays
         self._readings: dict[str, object] = {}
         self.samples: MutableSequence[Sample] = (
             [] if self.keep_samples is None else deque(maxlen=self.keep_samples)
@@ -423,6 +427,12 @@ class SimLoop:
                     sample = self._act(decision)
         self.plant.step()
         self._step += 1
+        if self._arriving:  # back on the stop one step later: it was arriving there
+            self._arriving = False
+            if self.plant.stop_ratio() > PAST_STOP:
+                self.health.past_stop_ticks += 1
+            else:
+                self.health.stop_arrival_ticks += 1
         return sample
 
     def _estimate(self, truth: PlantState) -> Decision | None:
@@ -475,5 +485,11 @@ class SimLoop:
         for name in sample.estimate.dropped:
             h.dropped_ticks[name] = h.dropped_ticks.get(name, 0) + 1
         h.on_stop_ticks += sample.truth.stop_ratio >= ON_STOP
-        h.past_stop_ticks += sample.truth.stop_ratio > PAST_STOP
+        if sample.truth.stop_ratio > PAST_STOP:
+            # within before the tick's step (the qpos its kinematics describe): arriving,
+            # unless it is still past after the next step (`_tick`)
+            if self.plant.stop_ratio(sample.truth.qpos) > PAST_STOP:
+                h.past_stop_ticks += 1
+            else:
+                self._arriving = True
         h.worst_stop_ratio = max(h.worst_stop_ratio, sample.truth.stop_ratio)

@@ -15,7 +15,11 @@ from twin.model import names
 from twin.model.chain import Chain
 
 ON_STOP = 0.99  # a primary flexure at ≥ 99 % of θ_i^max is on its stop
-PAST_STOP = 1.02  # beyond 102 % it has sailed past it: the model is wrong there
+# Beyond 102 % it has sailed past it: the model is wrong there. Unless only for one physics
+# step: MuJoCo adds a limit row once a joint is past its range, so a flexure arriving at ω
+# goes ω·dt past its stop on the step it arrives and is back on it the next (`SimLoop`
+# counts those apart).
+PAST_STOP = 1.02
 REST_SETTLE = 0.5  # s with the coils off before time 0
 WARNINGS = [
     name.removeprefix("mjWARN_").lower()
@@ -207,7 +211,7 @@ class Plant:
             magnet_positions=xpos[self._magnets].copy(),
             field_at_tip=self._field_at_tip.copy(),
             primary_angles=primary,
-            stop_ratio=float(np.abs(primary).max() / self._limit),
+            stop_ratio=self.stop_ratio(),
             link_positions=xpos[self._links],
             link_rotations=self._xmat[self._links].reshape(-1, 3, 3),
             link_quaternions=self._xquat[self._links],
@@ -216,6 +220,11 @@ class Plant:
             wall_force=wall_force,
             wall_depth=wall_depth,
         )
+
+    def stop_ratio(self, qpos: np.ndarray | None = None) -> float:
+        """max |primary| / θ_i^max of the scene's `qpos` (by default the plant's now)."""
+        q = self._qpos if qpos is None else qpos
+        return float(np.abs(q[self._primary_qpos]).max() / self._limit)
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters since the last reset, by name, non-zero ones only."""
