@@ -17,6 +17,7 @@ import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import trimesh
@@ -34,11 +35,12 @@ from twin.viewer import Session, Viewer, free_steering, from_scenario
 from twin.viewer.app import FRAME_HZ, is_loopback, url_for
 from twin.viewer.camera import MUJOCO_TO_VISER
 from twin.viewer.controls import NO_TIP_CAMERA, field_angles, field_rotation
-from twin.viewer.scene import TRACE_POINTS
+from twin.viewer.scene import COLLIDER_DRAWN, TRACE_POINTS
 from twin.viewer.session import FREE_STEERING, FREE_WINDOW_S, shipped_scenarios
 from twin.viewer.widgets import PLOT_SAMPLES
 
 TWIN = [sys.executable, "-m", "twin.cli"]
+GEOM = mujoco.mjtObj.mjOBJ_GEOM
 # The combined tube on the stage, pushed into the artery phantom.
 ARTERY_PUSH = """name = "artery_push"
 description = "combined tube on the stage pushed into the horizontal artery"
@@ -196,10 +198,30 @@ def test_the_scene_draws_the_compiled_models_geoms_and_a_phantom_among_them(
     # Its collision hulls (group 3) are there, hidden until asked for.
     hulls = node(phantom_names.hull_geom("artery", 0))
     assert hulls is not None and not hulls.visible
+    # So are the tube's collider capsules (the twin's own batch, as the tube is).
+    capsules = scene.get_handle_by_name("/tube/colliders/cylinders")
+    ends = scene.get_handle_by_name("/tube/colliders/ends")
+    assert not capsules.visible and not ends.visible
     viewer.controls.colliders.value = True  # runs the checkbox's callback, as a browser's does
     assert hulls.visible
+    wait_until(lambda: capsules.visible and ends.visible, what="the tube's colliders shown")
+    # each where the compiled model has it: centre and axis from MuJoCo's own geom pose
+    found = (mujoco.mj_name2id(model, GEOM, names.collider(j)) for j in range(model.nbody))
+    ids = [g for g in found if g >= 0]
+    assert len(ids) == len(capsules.batched_positions) > 10
+    radius, half = COLLIDER_DRAWN * model.geom_size[ids, 0], model.geom_size[ids, 1]
+    axes = data.geom_xmat[ids].reshape(-1, 3, 3)[:, :, 2]  # a capsule lies along its z
+    starts = data.geom_xpos[ids] - half[:, None] * axes
+    np.testing.assert_allclose(capsules.batched_positions, starts, atol=1e-6)
+    np.testing.assert_allclose(
+        ends.batched_positions, np.vstack([starts, starts + 2 * half[:, None] * axes]), atol=1e-6
+    )
+    np.testing.assert_allclose(
+        capsules.batched_scales, np.column_stack([2 * half, radius, radius]), rtol=1e-6
+    )
+    np.testing.assert_allclose(ends.batched_scales[:, 0], np.tile(radius, 2), rtol=1e-6)
     viewer.controls.colliders.value = False
-    assert not hulls.visible
+    assert not hulls.visible and not capsules.visible and not ends.visible
     assert node(names.HOLDER).visible  # the mount, drawn from the model as well
     # The tube is the twin's own batch (its colours show the stops), not drawn twice.
     assert node(names.link(0)) is None and node(names.magnet(0)) is None

@@ -231,7 +231,7 @@ class Viewer:
         self._call(lambda: self._set_speed(speed))
 
     def show_colliders(self, shown: bool) -> None:
-        """Show or hide the model's collision-only geoms (the phantoms' hulls)."""
+        """Show or hide the collision-only geoms (the phantoms' hulls, the tube's colliders)."""
         self._call(lambda: self.scene.show_colliders(shown))
 
     def set_field(self, field: np.ndarray) -> None:

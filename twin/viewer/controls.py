@@ -63,8 +63,9 @@ LEGEND = "\n\n".join(
         "**black line**: the FBG fibre's shape · **yellow line**: the fused shape (closed"
         " loop); each hides inside the tube where it agrees with it to ~1 mm",
         "**magenta**: the tip's trace · **orange**: the desired path · **cyan**: B at the tip",
-        "**the rest** (mount, stage, phantoms) is the compiled model's own geoms; a phantom's"
-        " collision hulls show with *show colliders*",
+        "**the rest** (mount, stage, phantoms) is the compiled model's own geoms; what"
+        " collides (a phantom's hulls, the tube's pale blue capsules, one for two links)"
+        " shows with *show colliders*",
     ]
 )
 

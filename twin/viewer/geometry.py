@@ -8,6 +8,7 @@ node and never new geometry.
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 
 Mesh = tuple[np.ndarray, np.ndarray]  # vertices (V, 3) float32, faces (F, 3) uint32
 
@@ -30,6 +31,12 @@ def unit_cylinder(sides: int = 16) -> Mesh:
         ]
     )
     return vertices.astype(np.float32), faces.astype(np.uint32)
+
+
+def unit_sphere(subdivisions: int = 2) -> Mesh:
+    """Radius 1 about the origin (an icosphere): scaled to (r, r, r)."""
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return sphere.vertices.astype(np.float32), sphere.faces.astype(np.uint32)
 
 
 def unit_cone(sides: int = 16) -> Mesh:

@@ -19,6 +19,7 @@ import viser
 from twin.field import CoilSystem
 from twin.model import names
 from twin.model.chain import Chain
+from twin.model.mjcf import COLLIDER_RGBA
 from twin.plant import PlantState
 from twin.viewer import geometry as g
 from twin.viewer.camera import CameraView
@@ -50,6 +51,9 @@ SHAPE_WIDTH = 4e-4  # the FBG's and the fused shape's lines
 FRUSTUM = (0, 140, 120)
 FRUSTUM_SCALE = 4e-3  # m: a few tube diameters, seen beside the tip at the first view's zoom
 FRUSTUM_WIDTH = 1.5e-4
+COLLIDER = np.round(255 * np.array(COLLIDER_RGBA[:3])).astype(np.uint8)
+# Drawn this much over their radius: at their own they would z-fight with the tube they wrap.
+COLLIDER_DRAWN = 1.05
 
 
 @dataclass(frozen=True)
@@ -125,14 +129,19 @@ class Scene:
         rims = np.vstack([g.circle(r, np.array([0.0, 0.0, z])) for z in (-h / 2, h / 2)])
         scene.add_line_segments("/workspace/rims", rims, (120, 150, 230), thickness=3e-4)
         self.generation = -1  # which session the tube nodes were built for
-        self.colliders = False  # the phantoms' collision hulls shown
+        self.colliders = False  # collision-only geoms shown: phantom hulls, tube colliders
         self.model: ModelDrawing | None = None
+        self.tube_colliders: TubeColliders | None = None
+        self._truth: PlantState | None = None  # the last state drawn
 
     def show_colliders(self, shown: bool) -> None:
-        """Show or hide collision-only geoms (the phantoms' hulls), now and for later models."""
+        """Show or hide collision-only geoms (the phantoms' hulls and the tube's collider
+        capsules), now and for later models."""
         self.colliders = shown
         if self.model is not None:
             self.model.show_colliders(shown)
+        if self.tube_colliders is not None:
+            self.tube_colliders.show(shown, self._truth)
 
     def show_tube(
         self,
@@ -151,6 +160,7 @@ class Scene:
         tube = [model.body(names.link(j)).id for j in range(len(chain.links))]
         tube += [model.body(names.magnet(k)).id for k in range(chain.magnet_count)]
         self.model = ModelDrawing(self.server, model, tube, self.colliders)
+        self.tube_colliders = TubeColliders(scene, model, len(chain.links))
         scene.configure_environment_map(None)  # mjviser turns one on (see __init__ for why not)
         cylinder = g.unit_cylinder()
         n_links = len(chain.links)
@@ -232,6 +242,8 @@ class Scene:
         elif scene.get_handle_by_name("/tube/tip_camera") is not None:
             scene.remove_by_name("/tube/tip_camera")
         self._drawn: Overlays | None = None
+        self._truth = None
+        self.tube_colliders.show(self.colliders, None)
         self.generation = generation
 
     def draw(
@@ -265,11 +277,14 @@ class Scene:
                 self._drawn = overlays
             if self.model is not None:
                 self.model.draw(bodies)
+            if self.tube_colliders is not None and self.colliders:
+                self.tube_colliders.draw(truth)
             if self.frustum is not None and camera is not None:
                 self.frustum.position = camera.position
                 self.frustum.wxyz = camera.wxyz
                 if not self.frustum.visible:
                     self.frustum.visible = True
+        self._truth = truth
 
     def _draw_overlays(self, overlays: Overlays) -> None:
         if overlays.model is not None:
@@ -295,3 +310,59 @@ class Scene:
         # below a micrometre, which spares a message most ticks.
         if np.abs(scales - self.ghost.batched_scales).max() > 1e-6:
             self.ghost.batched_scales = scales
+
+
+class TubeColliders:
+    """The tube's collider capsules (`names.collider`: one for every `mjcf.COLLIDER_LINKS`
+    links), as the compiled model holds them: a cylinder and two end spheres each. The
+    twin's own batch, as the tube is, posed only while shown."""
+
+    def __init__(self, scene: viser.SceneApi, model: mujoco.MjModel, n_links: int) -> None:
+        ids = [
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.collider(j))
+            for j in range(n_links)
+        ]
+        self._links = np.array([j for j, g in enumerate(ids) if g >= 0])
+        held = np.array([g for g in ids if g >= 0])
+        radius, half = COLLIDER_DRAWN * model.geom_size[held, 0], model.geom_size[held, 1]
+        self._span = 2 * half  # along the link's x from its origin (`mjcf._capsule`)
+        n = len(held)
+        identity = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        self.cylinders = scene.add_batched_meshes_simple(
+            "/tube/colliders/cylinders",
+            *g.unit_cylinder(),
+            batched_wxyzs=identity,
+            batched_positions=np.zeros((n, 3)),
+            batched_scales=np.column_stack([self._span, radius, radius]),
+            batched_colors=np.tile(COLLIDER, (n, 1)),
+            opacity=COLLIDER_RGBA[3],
+            lod="off",
+            visible=False,
+        )
+        self.ends = scene.add_batched_meshes_simple(
+            "/tube/colliders/ends",
+            *g.unit_sphere(),
+            batched_wxyzs=np.vstack([identity, identity]),
+            batched_positions=np.zeros((2 * n, 3)),
+            batched_scales=np.tile(radius, (3, 2)).T,
+            batched_colors=np.tile(COLLIDER, (2 * n, 1)),
+            opacity=COLLIDER_RGBA[3],
+            lod="off",
+            visible=False,
+        )
+
+    def show(self, shown: bool, truth: PlantState | None) -> None:
+        """Shown, posed from `truth` (None: from the next state drawn), or hidden."""
+        if shown and truth is not None:
+            self.draw(truth)
+        elif not shown:
+            self.cylinders.visible = self.ends.visible = False
+
+    def draw(self, truth: PlantState) -> None:
+        starts = truth.link_positions[self._links]
+        axes = truth.link_rotations[self._links][:, :, 0]
+        self.cylinders.batched_positions = starts
+        self.cylinders.batched_wxyzs = truth.link_quaternions[self._links]
+        self.ends.batched_positions = np.vstack([starts, starts + self._span[:, None] * axes])
+        if not self.cylinders.visible:
+            self.cylinders.visible = self.ends.visible = True
