@@ -356,7 +356,6 @@ class SimLoop:
             sensor.reset()
         self._step = 0
         self._paused: Decision | None = None
-        self._arriving = False  # the last tick was past a stop: see whether it stays
         self._readings: dict[str, object] = {}
         self.samples: MutableSequence[Sample] = (
             [] if self.keep_samples is None else deque(maxlen=self.keep_samples)
@@ -427,12 +426,8 @@ class SimLoop:
                     sample = self._act(decision)
         self.plant.step()
         self._step += 1
-        if self._arriving:  # back on the stop one step later: it was arriving there
-            self._arriving = False
-            if self.plant.stop_ratio() > PAST_STOP:
-                self.health.past_stop_ticks += 1
-            else:
-                self.health.stop_arrival_ticks += 1
+        if sample is not None and sample.truth.stop_ratio > PAST_STOP:
+            self._count_past_stop(sample.truth)
         return sample
 
     def _estimate(self, truth: PlantState) -> Decision | None:
@@ -485,11 +480,14 @@ class SimLoop:
         for name in sample.estimate.dropped:
             h.dropped_ticks[name] = h.dropped_ticks.get(name, 0) + 1
         h.on_stop_ticks += sample.truth.stop_ratio >= ON_STOP
-        if sample.truth.stop_ratio > PAST_STOP:
-            # within before the tick's step (the qpos its kinematics describe): arriving,
-            # unless it is still past after the next step (`_tick`)
-            if self.plant.stop_ratio(sample.truth.qpos) > PAST_STOP:
-                h.past_stop_ticks += 1
-            else:
-                self._arriving = True
         h.worst_stop_ratio = max(h.worst_stop_ratio, sample.truth.stop_ratio)
+
+    def _count_past_stop(self, truth: PlantState) -> None:
+        """A tick past PAST_STOP, told after the step that followed it: an arrival on a stop
+        (`plant.PAST_STOP`) when the flexures were within it before the tick's step (the
+        qpos its kinematics describe) and are again after the next; trouble otherwise."""
+        before, after = self.plant.stop_ratio(truth.qpos), self.plant.stop_ratio()
+        if before <= PAST_STOP and after <= PAST_STOP:
+            self.health.stop_arrival_ticks += 1
+        else:
+            self.health.past_stop_ticks += 1

@@ -69,18 +69,17 @@ class ContactSettings:
 
     What contacts cost (planar, horizontal artery, the bench's dearest row; MuJoCo timers):
     ~200-215 us per mj_step against ~75 us in free space. Collision takes ~80-87 us (broad
-    phase ~15, narrow ~63-71: the 3 mm tube is close to every hull of a 4-7 mm lumen, and the
-    midphase hands the narrow phase every collider-hull pair whose boxes come within the
-    margins), the solver 66-68 us against 31 (2.7 Newton iterations over ~6 contacts, 1.2
-    free). One
-    collider for two links (`mjcf.COLLIDER_LINKS`) and these settings took it from ~271 us
-    (collision 124, narrow phase 105, solver 77) with a collider on every link. What does
-    not take it down: ccd_iterations 10 / tolerance 1e-4; solver iterations 10 / tolerance
-    1e-6; elliptic cones (slower); the hulls split into bodies of 12-96 (narrow phase
-    unchanged, broad phase up); 6 sectors a ring. multiccd off saves ~7 % and 8 sectors a
-    ring ~12 %, but the tube then sinks 0.14 / 0.22 mm into a wall, and its segments reach
-    0.3-0.4 mm further out of the lumen's middle; the midphase off costs +60 %; rings merged
-    into longer hulls intrude into the lumen."""
+    phase ~15, narrow ~63-71: the 3 mm tube is close to every hull of a 4-7 mm lumen, so the
+    midphase and the bounding-sphere test hand the collision functions ~87 collider-hull
+    pairs a step for ~6 contacts), the solver 66-68 us against 31 (2.7 Newton iterations
+    over ~6 contacts, 1.2 free). One collider for two links (`mjcf.COLLIDER_LINKS`) and these
+    settings took it from ~271 us (collision 124, narrow phase 105, solver 77) with a
+    collider on every link. What does not take it down: ccd_iterations 10 / tolerance 1e-4;
+    solver iterations 10 / tolerance 1e-6; elliptic cones (slower); the hulls split into
+    bodies of 12-96 (narrow phase unchanged, broad phase up); 6 sectors a ring. multiccd off
+    saves ~7 % and 8 sectors a ring ~12 %, but the tube then sinks 0.14 / 0.22 mm into a
+    wall, and its segments reach 0.3-0.4 mm further out of the lumen's middle; the midphase
+    off costs +60 %; rings merged into longer hulls intrude into the lumen."""
 
     margin: float = 0.4e-3
     gap: float = 0.0

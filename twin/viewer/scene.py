@@ -242,8 +242,7 @@ class Scene:
         elif scene.get_handle_by_name("/tube/tip_camera") is not None:
             scene.remove_by_name("/tube/tip_camera")
         self._drawn: Overlays | None = None
-        self._truth = None
-        self.tube_colliders.show(self.colliders, None)
+        self._truth = None  # the last session's: another tube
         self.generation = generation
 
     def draw(
