@@ -8,13 +8,13 @@ from __future__ import annotations
 import csv
 import math
 import shutil
-import time
 import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_viewer_app import wait_until
 
 from twin.cli import run_cli
 from twin.navigation.progress import reached_targets
@@ -215,23 +215,17 @@ def test_the_panels_keys_steer_and_another_phantom_reloads_the_session(
     assert np.allclose(np.degrees(r.controller.steering.angles), (4.0, -2.0))
 
     # The viewer's GUI thread refreshes the panel (GUI_HZ): wait for it, not call it beside it
-    assert _shown(lambda: panel.phantom.value == "artery" and "heart" in panel.phantom.options)
+    wait_until(
+        lambda: panel.phantom.value == "artery" and "heart" in panel.phantom.options,
+        10.0,
+        "the panel showing the artery",
+    )
     panel.select_phantom("heart")
     loaded = viewer.session
     assert loaded is not session and loaded.rehearsal is not None
     assert loaded.scenario.navigated().label == "heart"
     assert loaded.scenario.navigated().placement == "horizontal"  # kept from the artery's
     assert viewer.controls.scenario.value == loaded.scenario.name
-    assert _shown(lambda: panel.target.options == ("A", "B", "C"))
+    wait_until(lambda: panel.target.options == ("A", "B", "C"), 10.0, "the heart's targets")
     labels = ["A ▶ steered for", "B ○", "C ○"]
-    assert _shown(lambda: [label.text for label in panel._labels] == labels)
-
-
-def _shown(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
-    """Whether `condition` holds within `timeout` s of the GUI thread's refreshes."""
-    end = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > end:
-            return False
-        time.sleep(0.02)
-    return True
+    wait_until(lambda: [label.text for label in panel._labels] == labels, 10.0, "their labels")
