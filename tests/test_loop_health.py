@@ -71,6 +71,53 @@ def test_the_effective_rates_are_used_everywhere_and_reported(tmp_path: Path) ->
     assert all(b - a == pytest.approx(period) for a, b in itertools.pairwise(times))
 
 
+def counted_rig(tmp_path: Path) -> tuple[SimLoop, dict[str, int]]:
+    """The 6.5 Hz rig (rendered, noisy stereo; a 100 Hz fibre that drops out for 0.3 s) with
+    each sensor's measurements counted."""
+    text = (SCENARIOS / "closed_line_rig_6Hz.toml").read_text()
+    sensors = "[sensors]\ncalibrate_fbg = false\nfbg_dropouts_s = [[0.42, 0.72]]"
+    path = tmp_path / "rig.toml"
+    path.write_text(text.replace("[sensors]", sensors))
+    loop = build_loop(load_scenario(path))
+    counts = dict.fromkeys((s.channel.name for s in loop.sensors), 0)
+    for sensor in loop.sensors:
+
+        def counted(truth: object, measure=sensor.measure, name=sensor.channel.name) -> object:
+            counts[name] += 1
+            return measure(truth)
+
+        sensor.measure = counted  # type: ignore[method-assign]
+    return loop, counts
+
+
+def test_a_sample_nothing_sees_is_skipped_and_the_run_is_the_same(tmp_path: Path) -> None:
+    """At 6.5 Hz the fibre samples 15 times a control tick and the cameras 4-5 times; the
+    estimator reads the last of each. Unwatched, the loop measures only those; watched, it
+    measures all of them. The sensors' noise streams advance alike either way (a skip that
+    drew nothing would shift every later reading), and so does a dropout's silence."""
+    seconds = 1.5
+    unwatched, seen_once = counted_rig(tmp_path)
+    unwatched.run(seconds)
+    watched, seen_all = counted_rig(tmp_path)
+    for sensor in watched.sensors:
+        watched.watch(sensor.channel, lambda reading: None)
+    watched.run(seconds)
+    ticks = unwatched.health.ticks
+    assert seen_once == dict.fromkeys(seen_once, ticks)  # one sample a tick, per sensor
+    assert seen_all == {"fbg": 150, "vision": 43}  # 300 steps: every 2nd, every 7th
+    assert len(watched.samples) == ticks
+    for a, b in zip(unwatched.samples, watched.samples, strict=True):
+        np.testing.assert_array_equal(a.estimate.tip_position, b.estimate.tip_position)
+        np.testing.assert_array_equal(a.command.currents, b.command.currents)
+        for name in seen_once:
+            x, y = a.readings[name], b.readings[name]
+            assert (x is None) == (y is None)
+            if x is not None:
+                data = "wavelengths" if name == "fbg" else "points"
+                np.testing.assert_array_equal(getattr(x, data), getattr(y, data))
+    assert any(s.readings["fbg"] is None for s in watched.samples)  # the dropout was seen
+
+
 @pytest.mark.parametrize("rate", [0.0, -1.0, 201.0, 1e9])
 def test_a_rate_the_physics_cannot_run_is_refused(rate: float) -> None:
     with pytest.raises(Exception, match=r"rates\.control_hz"):

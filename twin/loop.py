@@ -4,6 +4,12 @@ Around the loop the data flows one way: plant -> sensors -> estimator -> control
 coil currents -> plant. Each stage sees only the narrow types below; it runs at its own rate:
 the plant every physics step, each sensor at its own rate, estimator and controller (and the
 recorder) at the control rate.
+
+A sensor sample that nothing will see — the sensor's next sample replaces it before the next
+control tick, and nobody watches its channel — is skipped, not measured: the sensor advances
+its noise stream as a measurement would (`Sensor.skip`), so a run is the same whether or not
+anybody watches. At 6.5 Hz control a 100 Hz fibre and 30 Hz cameras take 15 and 4-5 samples
+a tick, of which the estimator reads one.
 """
 
 from __future__ import annotations
@@ -155,6 +161,11 @@ class Sensor(Protocol[R_co]):
     def measure(self, truth: PlantState) -> R_co | None:
         """A sample of the plant now (the model's data is at the same instant); None when
         the sensor dropped out."""
+        ...
+
+    def skip(self, time: float) -> None:
+        """A sample at `time` (s) that nothing will see: advance what `measure` would have
+        (its noise stream, by the same draws), without measuring."""
         ...
 
 
@@ -319,6 +330,7 @@ class SimLoop:
             s.channel.name: period_steps(s.rate_hz, plant.timestep, f"the {s.channel.name} rate")
             for s in sensors
         }
+        self._periods = [(s, self._sensor_steps[s.channel.name]) for s in sensors]
         for sensor in sensors:
             sensor.initialize(plant.model, plant.data)
         self._unrecorded = frozenset(s.channel.name for s in sensors if not s.channel.recorded)
@@ -407,7 +419,7 @@ class SimLoop:
             paused, self._paused = self._paused, None
             sample = self._act(paused)
         else:
-            due = [s for s in self.sensors if self._step % self._sensor_steps[s.channel.name] == 0]
+            due = self._due()
             control = self._step % self._control_steps == 0
             # One read of the plant per tick, shared by the sensors due and the control tick.
             truth = self.plant.state() if due or control else None
@@ -429,6 +441,21 @@ class SimLoop:
         if sample is not None and sample.truth.stop_ratio > PAST_STOP:
             self._count_past_stop(sample.truth)
         return sample
+
+    def _due(self) -> list[Sensor[Any]]:
+        """The sensors to measure on this step; those due whose sample nothing will see
+        (see the module's docstring) skip it here."""
+        step, control = self._step, self._control_steps
+        next_control = -(-step // control) * control
+        due = []
+        for sensor, steps in self._periods:
+            if step % steps:
+                continue
+            if step + steps > next_control or sensor.channel.name in self._watchers:
+                due.append(sensor)
+            else:
+                sensor.skip(self.plant.time)
+        return due
 
     def _estimate(self, truth: PlantState) -> Decision | None:
         if not self.plant.is_finite():

@@ -130,6 +130,11 @@ class Plant:
     def timestep(self) -> float:
         return float(self.model.opt.timestep)
 
+    @property
+    def time(self) -> float:
+        """s, as `state().time`."""
+        return float(self.data.time)
+
     def set_currents(self, currents: np.ndarray) -> None:
         self.currents = np.asarray(currents, dtype=float).copy()
 
@@ -203,7 +208,7 @@ class Plant:
         if sensordata is not None and self._wall_depth is not None:
             wall_depth = max(0.0, -float(sensordata[self._wall_depth][0]))
         return PlantState(
-            time=float(data.time),
+            time=self.time,
             currents=self.currents.copy(),
             segment_positions=site_xpos[self._segments],
             tip_position=site_xpos[self._tip].copy(),

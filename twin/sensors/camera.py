@@ -86,6 +86,9 @@ class TipCamera:
     def measure(self, truth: PlantState) -> CameraFrame:
         return self._frame(truth.time)
 
+    def skip(self, time: float) -> None:
+        pass  # a render draws no noise: an unseen frame is simply not rendered
+
     def render(self, qpos: np.ndarray, time: float) -> CameraFrame:
         """A fresh render of the scene at `qpos`. It writes the data it was initialised on:
         give it a spare MjData, not the plant's."""

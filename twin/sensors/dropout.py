@@ -29,6 +29,13 @@ class Dropout(Generic[R]):
         self.sensor.reset()
 
     def measure(self, truth: PlantState) -> R | None:
-        if any(start <= truth.time < end for start, end in self.windows):
+        if self._silent(truth.time):
             return None
         return self.sensor.measure(truth)
+
+    def skip(self, time: float) -> None:
+        if not self._silent(time):
+            self.sensor.skip(time)
+
+    def _silent(self, time: float) -> bool:
+        return any(start <= time < end for start, end in self.windows)

@@ -145,9 +145,15 @@ class FbgSensor(ReadsTheStateOnly):
         # bragg_wavelengths, with the Bragg wavelengths made an array once
         fibre, temperature = self.fibre, self.config.temperature_drift * time
         relative = (1 - fibre.photoelastic) * strains + fibre.thermal_sensitivity * temperature
-        clean = self._bragg * (1 + relative)
-        return clean + self._rng.normal(0.0, self.config.noise, clean.shape)
+        return self._bragg * (1 + relative) + self._noise()
+
+    def _noise(self) -> np.ndarray:
+        """(K, C) wavelength noise of one sample."""
+        return self._rng.normal(0.0, self.config.noise, self._offsets.shape[:2])
 
     def measure(self, truth: LinkFrames) -> FbgMeasurement:
         curvatures = gauge_curvatures_on(truth.link_rotations, self._gauges)
         return FbgMeasurement(truth.time, self.wavelengths(curvatures, truth.time))
+
+    def skip(self, time: float) -> None:
+        self._noise()

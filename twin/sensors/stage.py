@@ -50,5 +50,12 @@ class StageSensor(ReadsTheStateOnly):
         self._rng = np.random.default_rng(self.config.seed)
 
     def measure(self, truth: PlantState) -> StageReading:
-        noise = self.config.force_noise * float(self._rng.standard_normal())
-        return StageReading(truth.time, truth.stage_position, max(truth.wall_force + noise, 0.0))
+        force = truth.wall_force + self._noise()
+        return StageReading(truth.time, truth.stage_position, max(force, 0.0))
+
+    def skip(self, time: float) -> None:
+        self._noise()
+
+    def _noise(self) -> float:
+        """N, the load cell's noise in one sample."""
+        return self.config.force_noise * float(self._rng.standard_normal())

@@ -14,9 +14,10 @@ crosses the tube once for bends below 90°.
 Pipeline per frame: a segmentation render of each view (MuJoCo's per-pixel object id: the
 tube's link capsules are the tube; the tip magnets are not); per image column the mean row
 of the tube's pixels, columns near the ends dropped (the holder and the magnets cut the
-tube's cross-section there); optional lens distortion and pixel noise on those samples; a
-4th-order polynomial v(u) per view; points sampled on view 1's curve paired with view 2's by
-the epipolar line (a root of the quartic), triangulated (DLT) with the projection matrices
+tube's cross-section there); optional lens distortion and pixel noise on those samples (a
+noise value per image column, drawn for every column each frame); a 4th-order polynomial
+v(u) per view; points sampled on view 1's curve paired with view 2's by the epipolar line (a
+root of the quartic), triangulated (DLT) with the projection matrices
 taken from the model — or from a perturbed pose, the calibration error; arc lengths along the
 triangulated curve from the tube's base (the holder, where the rig clamps it); the 3D fit.
 """
@@ -271,6 +272,9 @@ class RenderedStereo:
         assert self._data is not None, "initialize() first"
         return self._shape(self._data, truth.time)
 
+    def skip(self, time: float) -> None:
+        self._pixel_noise()
+
     def render(self, qpos: np.ndarray, time: float) -> VisionShape | None:
         """A fresh frame of the scene at `qpos` (e.g. a recorded `PlantState.qpos`), from a
         spare MjData: what `measure` would have seen then, less the pixel noise's sequence."""
@@ -315,8 +319,19 @@ class RenderedStereo:
         ids = r.render()
         return (ids[..., 1] == GEOM) & self._tube_geoms[ids[..., 0]]
 
-    def image_curve(self, mask: np.ndarray, view: int) -> ImageCurve | None:
-        """The view's centreline fitted as v(u), or None when too little of the tube shows."""
+    def _pixel_noise(self) -> np.ndarray | None:
+        """(2 views, width) px: one frame's noise on each image column's centreline sample.
+        A whole block per frame, whatever the tube covers, so that a frame skipped unrendered
+        (`skip`) draws what a rendered one would."""
+        if not self.config.noise:
+            return None
+        return self._rng.normal(0.0, self._noise_px, (len(STEREO_CAMERAS), self.config.width))
+
+    def image_curve(
+        self, mask: np.ndarray, view: int, noise: np.ndarray | None = None
+    ) -> ImageCurve | None:
+        """The view's centreline fitted as v(u), or None when too little of the tube shows;
+        `noise` (width,) px is added to each column's sample."""
         counts = mask.sum(axis=0)
         columns = np.flatnonzero(counts)
         if len(columns) < MIN_COLUMNS:
@@ -329,15 +344,15 @@ class RenderedStereo:
         keep = (u > u[0] + trim) & (u < u[-1] - trim)
         if keep.sum() < MIN_COLUMNS:
             return None
-        u, v = u[keep], v[keep]
+        u, v, columns = u[keep], v[keep], columns[keep]
         c = self.config
         if c.distortion_k1:
             x, y = (u - camera.centre[0]) / camera.focal, (v - camera.centre[1]) / camera.focal
             factor = 1.0 + c.distortion_k1 * (x * x + y * y)
             u = camera.centre[0] + camera.focal * x * factor
             v = camera.centre[1] + camera.focal * y * factor
-        if c.noise:
-            v = v + self._rng.normal(0.0, self._noise_px, v.shape)
+        if noise is not None:
+            v = v + noise[columns]
         offset, scale = 0.5 * (u[0] + u[-1]), 0.5 * (u[-1] - u[0])
         coefficients = np.polynomial.polynomial.polyfit((u - offset) / scale, v, POLYNOMIAL_ORDER)
         return ImageCurve(coefficients, offset, scale, float(u[0]), float(u[-1]))
@@ -347,7 +362,11 @@ class RenderedStereo:
     ) -> VisionShape | None:
         """Triangulate the two views' centrelines into the tube's fitted 3D shape; arcs are
         measured from `base`, the tube's clamped end (the rig knows its holder)."""
-        curves = [self.image_curve(mask, k) for k, mask in enumerate(masks)]
+        noise = self._pixel_noise()
+        curves = [
+            self.image_curve(mask, k, None if noise is None else noise[k])
+            for k, mask in enumerate(masks)
+        ]
         first, second = curves
         if first is None or second is None:
             return None

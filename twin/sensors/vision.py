@@ -83,7 +83,13 @@ class StereoVision(ReadsTheStateOnly):
         self._rng = np.random.default_rng(self.config.seed)
 
     def measure(self, truth: LinkFrames) -> VisionShape:
-        centreline = centreline_on(truth, self._where)
-        points = centreline + self._rng.normal(0.0, self.config.noise, centreline.shape)
+        points = centreline_on(truth, self._where) + self._noise()
         coefficients = self._fit @ points
         return VisionShape(truth.time, self._length, self._arcs, points, coefficients)
+
+    def skip(self, time: float) -> None:
+        self._noise()
+
+    def _noise(self) -> np.ndarray:
+        """(points, 3) noise of one frame's centreline."""
+        return self._rng.normal(0.0, self.config.noise, (len(self._arcs), 3))
