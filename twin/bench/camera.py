@@ -48,7 +48,7 @@ from twin.model.mjcf import ModelOptions, build_spec
 from twin.plant import PlantState
 from twin.scenario.build import build_loop
 from twin.scenario.schema import Scenario
-from twin.sensors.camera import TipCamera
+from twin.sensors.camera import TIP_CAMERA, TipCamera
 
 SIZES = ((200, 200), (400, 400))
 RATE_HZ = 30.0
@@ -87,6 +87,9 @@ def navigation(camera: tuple[int, int] | None, duration_s: float = DURATION_S) -
 
 def real_time_factor(scenario: Scenario) -> float:
     loop = build_loop(scenario)
+    # Every frame rendered, as a run writing its video has them: unwatched, the loop skips
+    # the frames no control tick reads (a third of them at 20 Hz control).
+    loop.watch(TIP_CAMERA, lambda frame: None)
     start = time.perf_counter()
     loop.run(scenario.duration_s)
     return loop.time / (time.perf_counter() - start)
