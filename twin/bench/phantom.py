@@ -5,7 +5,8 @@ The insertion is the hard case for contacts: the stage pushes in at its top spee
 field across the tube presses the tip into the wall. Each row reports the real-time factor
 of the plant step (field, wrench, mj_step1/2), the contacts per step, and the deepest
 penetration on any step (`Plant.worst_wall_depth`); the free-space row is the same tube, the
-same programme, no phantom. Rows for both placements: horizontal, the stage starts at
+same programme, no phantom; each is run `ROUNDS` times, alternating with the other, and its
+fastest run reported. Rows for both placements: horizontal, the stage starts at
 `HORIZONTAL_START` and the field lifts the tip before the stage moves. `insert` and
 `lumen_excess` are shared with tests/test_contacts.py.
 """
@@ -59,6 +60,7 @@ class Run:
     contacts: int  # summed over steps
     worst_excess: float  # m, worst segment distance beyond the lumen (−: inside)
     self_contacts: int  # steps with a contact between two tube geoms
+    depth: float  # m, the deepest tube-wall penetration on any step
 
     @property
     def step_us(self) -> float:
@@ -222,7 +224,7 @@ def insert(
     worst = -np.inf
     if part is not None:
         worst = max(float(np.max(lumen_excess(part, p))) for p in positions)
-    return Run(plant, part, wall, steps, contacts, worst, self_contacts)
+    return Run(plant, part, wall, steps, contacts, worst, self_contacts, plant.worst_wall_depth)
 
 
 def steering(
@@ -254,6 +256,27 @@ BENCH_SECONDS = 4.0
 BENCH_STAGE_END = 28e-3  # m: where the insertion ends (~59 mm past the entry)
 BENCH_TURN = 1.1  # s: the field turns once the stage has moved 30 mm
 PLACEMENTS = ("vertical", "horizontal")
+ROUNDS = 3  # alternating, best of: noise on a shared machine only adds time
+
+
+def fastest(fidelity: Fidelity, placement: str) -> dict[str | None, Run]:
+    """The bench's insertion without and with the artery, `ROUNDS` times alternating, and
+    each one's fastest run (the runs are identical but for their wall time)."""
+    scenes = {phantom: scene(fidelity, phantom, placement) for phantom in (None, "artery")}
+    best: dict[str | None, Run] = {}
+    for _ in range(ROUNDS):
+        for phantom, (plant, part, _) in scenes.items():
+            plant.reset()
+            result = insert(
+                plant,
+                part,
+                BENCH_STAGE_END - plant.stage.start,
+                steering(placement, BENCH_TURN),
+                BENCH_SECONDS,
+            )
+            if phantom not in best or result.wall_seconds < best[phantom].wall_seconds:
+                best[phantom] = result
+    return best
 
 
 def run(as_json: bool) -> None:
@@ -261,15 +284,8 @@ def run(as_json: bool) -> None:
     for fidelity in FIDELITIES:
         for placement in PLACEMENTS:
             free = None
-            for phantom in (None, "artery"):
-                plant, part, _ = scene(fidelity, phantom, placement)
-                result = insert(
-                    plant,
-                    part,
-                    BENCH_STAGE_END - plant.stage.start,
-                    steering(placement, BENCH_TURN),
-                    BENCH_SECONDS,
-                )
+            for phantom, result in fastest(fidelity, placement).items():
+                plant = result.plant
                 row = {
                     "fidelity": fidelity,
                     "placement": placement,
@@ -278,7 +294,7 @@ def run(as_json: bool) -> None:
                     "real_time_factor": result.real_time_factor,
                     "step_us": result.step_us,
                     "contacts_mean": result.contacts_mean,
-                    "max_penetration_mm": plant.worst_wall_depth * 1e3,
+                    "max_penetration_mm": result.depth * 1e3,
                     "lumen_excess_mm": (
                         result.worst_excess * 1e3 if math.isfinite(result.worst_excess) else 0.0
                     ),
@@ -288,7 +304,7 @@ def run(as_json: bool) -> None:
                 rows.append(row)
     emit(
         "combined tube inserted through the artery at top stage speed, steered into the wall "
-        "(horizontal: retracted to -45 mm, lifted, then inserted)",
+        f"(horizontal: retracted to -45 mm, lifted, then inserted; best of {ROUNDS})",
         rows,
         as_json,
     )
