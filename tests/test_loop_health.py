@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.loop import SimLoop, period_steps
+from twin.errors import TwinError
+from twin.loop import Channel, SimLoop, period_steps
 from twin.paths import SCENARIOS
 from twin.plant.plant import PAST_STOP
 from twin.scenario.build import build_loop
@@ -116,6 +117,21 @@ def test_a_sample_nothing_sees_is_skipped_and_the_run_is_the_same(tmp_path: Path
                 data = "wavelengths" if name == "fbg" else "points"
                 np.testing.assert_array_equal(getattr(x, data), getattr(y, data))
     assert any(s.readings["fbg"] is None for s in watched.samples)  # the dropout was seen
+
+
+def test_a_sensor_without_skip_is_refused_when_the_loop_is_built() -> None:
+    """A user's sensor from before `Sensor.skip` would fail at its first skipped sample, in
+    the middle of a run; it is refused up front, with what to add."""
+    built = build_loop(hanging_tube())
+
+    class Old:
+        channel, rate_hz = Channel("old"), 10.0
+
+        def measure(self, truth: object) -> None:
+            return None
+
+    with pytest.raises(TwinError, match=r"sensor 'old' has no skip\(time\)"):
+        SimLoop(built.plant, built.estimator, built.controller, 20.0, sensors=(Old(),))  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("rate", [0.0, -1.0, 201.0, 1e9])

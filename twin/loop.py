@@ -332,6 +332,11 @@ class SimLoop:
         }
         self._periods = [(s, self._sensor_steps[s.channel.name]) for s in sensors]
         for sensor in sensors:
+            if not callable(getattr(sensor, "skip", None)):  # a sensor written before `skip`
+                raise TwinError(
+                    f"sensor {sensor.channel.name!r} has no skip(time): give it one that draws "
+                    "the noise one measure() draws (or does nothing, if measure() draws none)"
+                )
             sensor.initialize(plant.model, plant.data)
         self._unrecorded = frozenset(s.channel.name for s in sensors if not s.channel.recorded)
         self._watchers: dict[str, list[Callable[[Any], None]]] = {}
