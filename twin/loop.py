@@ -326,11 +326,10 @@ class SimLoop:
         self.keep_samples = keep_samples
         self.walls = walls or Walls()
         self._control_steps = period_steps(control_hz, plant.timestep, "the control rate")
-        self._sensor_steps = {
-            s.channel.name: period_steps(s.rate_hz, plant.timestep, f"the {s.channel.name} rate")
+        self._periods = [
+            (s, period_steps(s.rate_hz, plant.timestep, f"the {s.channel.name} rate"))
             for s in sensors
-        }
-        self._periods = [(s, self._sensor_steps[s.channel.name]) for s in sensors]
+        ]
         for sensor in sensors:
             if not callable(getattr(sensor, "skip", None)):  # a sensor written before `skip`
                 raise TwinError(
@@ -349,7 +348,7 @@ class SimLoop:
         return {
             "physics": 1.0 / dt,
             "control": 1.0 / (self._control_steps * dt),
-            **{name: 1.0 / (steps * dt) for name, steps in self._sensor_steps.items()},
+            **{s.channel.name: 1.0 / (steps * dt) for s, steps in self._periods},
         }
 
     def watch(self, channel: Channel[R], callback: Callable[[R], None]) -> None:

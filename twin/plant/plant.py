@@ -216,7 +216,7 @@ class Plant:
             magnet_positions=xpos[self._magnets].copy(),
             field_at_tip=self._field_at_tip.copy(),
             primary_angles=primary,
-            stop_ratio=self.stop_ratio(),
+            stop_ratio=self._ratio(primary),
             link_positions=xpos[self._links],
             link_rotations=self._xmat[self._links].reshape(-1, 3, 3),
             link_quaternions=self._xquat[self._links],
@@ -229,7 +229,10 @@ class Plant:
     def stop_ratio(self, qpos: np.ndarray | None = None) -> float:
         """max |primary| / θ_i^max of the scene's `qpos` (by default the plant's now)."""
         q = self._qpos if qpos is None else qpos
-        return float(np.abs(q[self._primary_qpos]).max() / self._limit)
+        return self._ratio(q[self._primary_qpos])
+
+    def _ratio(self, primary: np.ndarray) -> float:
+        return float(np.abs(primary).max() / self._limit)
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters since the last reset, by name, non-zero ones only."""

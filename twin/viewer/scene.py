@@ -321,8 +321,8 @@ class TubeColliders:
             mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.collider(j))
             for j in range(n_links)
         ]
-        self._links = np.array([j for j, g in enumerate(ids) if g >= 0])
-        held = np.array([g for g in ids if g >= 0])
+        self._links = np.array([j for j, geom in enumerate(ids) if geom >= 0])
+        held = np.array([geom for geom in ids if geom >= 0])
         radius, half = COLLIDER_DRAWN * model.geom_size[held, 0], model.geom_size[held, 1]
         self._span = 2 * half  # along the link's x from its origin (`mjcf._capsule`)
         n = len(held)
