@@ -20,6 +20,9 @@ from twin.navigation.figures import report_lines
 from twin.scenario.metrics import MM, analysed, errors, model_of
 from twin.scenario.schema import Scenario
 
+# One colour per estimate in every figure, so the time series and the tip paths read alike.
+TRACE_COLOURS = {"desired": "k", "truth": "C0", "fusion": "C1", "model": "C2", "fbg": "C3"}
+
 COLUMNS = [
     "t_s",
     *(f"I{k}_A" for k in (1, 2, 3)),
@@ -245,18 +248,18 @@ def plot_closed_loop(path: Path, samples: Sequence[Sample], scenario: Scenario) 
     fig = Figure(figsize=(8, 9))
     axes = fig.subplots(5, 1, sharex=True)
     for name, (positions, angles) in series.items():
-        style = "k--" if name == "desired" else "-"
+        style = "--" if name == "desired" else "-"
         yz, th = lateral(np.array(positions)), np.degrees(np.array(angles))
         for k in range(2):
-            axes[k].plot(t, yz[:, k], style, label=name, lw=1)
-            axes[2 + k].plot(t, th[:, k], style, label=name, lw=1)
+            axes[k].plot(t, yz[:, k], style, color=TRACE_COLOURS[name], label=name, lw=1)
+            axes[2 + k].plot(t, th[:, k], style, color=TRACE_COLOURS[name], label=name, lw=1)
     if fbg:
         tf = [s.truth.time for s in fbg]
         yz = lateral(np.array([s.estimate.sources["fbg"].tip_position for s in fbg]))
         th = np.degrees([tip_angles(s.estimate.sources["fbg"].tip_rotation, rotation) for s in fbg])
         for k in range(2):
-            axes[k].plot(tf, yz[:, k], ".", ms=1, label="FBG")
-            axes[2 + k].plot(tf, th[:, k], ".", ms=1, label="FBG")
+            axes[k].plot(tf, yz[:, k], ".", ms=1, color=TRACE_COLOURS["fbg"], label="FBG")
+            axes[2 + k].plot(tf, th[:, k], ".", ms=1, color=TRACE_COLOURS["fbg"], label="FBG")
     # The true torque on the tip, so the plant's true moment: the design's dipole per magnet
     # times the magnets, times the mismatch's moment_scale (the controller believes the
     # nominal moment; the plant, and so this trace, carries the scaled one).
@@ -292,7 +295,7 @@ def plot_tip_paths(path: Path, samples: Sequence[Sample], scenario: Scenario) ->
     assert len(aims) == len(samples), "every closed-loop command carries its target"
     fbg = [s.estimate.sources["fbg"].tip_position for s in samples if "fbg" in s.estimate.sources]
     traces = [
-        ("desired", [a.position for a in aims], "k--"),
+        ("desired", [a.position for a in aims], "--"),
         ("truth", [s.truth.tip_position for s in samples], "-"),
         ("model", [model_of(s).tip_position for s in samples], "-"),
         ("fusion", [s.estimate.tip_position for s in samples], "-"),
@@ -301,10 +304,10 @@ def plot_tip_paths(path: Path, samples: Sequence[Sample], scenario: Scenario) ->
     ax = fig.subplots()
     if fbg:
         yz = lateral(fbg)
-        ax.plot(yz[:, 0], yz[:, 1], ".", ms=1, color="C3", label="FBG (calibrated)")
+        ax.plot(yz[:, 0], yz[:, 1], ".", ms=1, color=TRACE_COLOURS["fbg"], label="FBG (calibrated)")
     for name, points, style in traces:
         yz = lateral(points)
-        ax.plot(yz[:, 0], yz[:, 1], style, lw=1, label=name)
+        ax.plot(yz[:, 0], yz[:, 1], style, color=TRACE_COLOURS[name], lw=1, label=name)
     ax.set_xlabel("tip y, base frame (mm)")
     ax.set_ylabel("tip z, base frame (mm)")
     ax.set_aspect("equal", adjustable="datalim")
