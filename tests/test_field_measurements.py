@@ -93,8 +93,9 @@ def _in_metres(rows: list[str]) -> list[str]:
         ("\n".join([*_rows(80)[:5], "100,2,3,4,5,6,7,8,9", *_rows(80)[5:]]), "outside the"),
         ("\n".join(_rows(40)), "needs 63 fitted rows"),
         ("\n".join(_in_metres(_rows(80))), "look like metres"),
+        ("\n".join([*_rows(80)[:5], "1,2,3,100,5,6,7,8,9", *_rows(80)[5:]]), "100 A on pair 1"),
     ],
-    ids=["missing", "nan", "outside", "few", "metres"],
+    ids=["missing", "nan", "outside", "few", "metres", "beyond-the-amplifiers"],
 )
 def test_bad_probe_files_are_one_line_and_write_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str

@@ -54,6 +54,30 @@ def test_a_route_follows_the_lumen_from_the_entry_into_the_targets_branch() -> N
         assert along[0] == 0 and along[-1] == pytest.approx(1) and np.all(np.diff(along) > 0)
 
 
+def test_a_target_a_hair_off_its_centreline_sample_leaves_no_stub_to_aim_along() -> None:
+    """Targets and centreline are stored to different precision: a target 50 nm off its
+    sample left a stub segment pointing anywhere, and the route's last segment extends
+    without end, so a tip off the route could project past the target (progress 1 at rest).
+    Here the stub would point at a tip resting 3 mm below the route's start: it must read 0."""
+    from dataclasses import replace
+
+    from twin.navigation.route import APPROACH
+
+    phantom = load_phantom("artery")
+    sample = phantom.centreline[phantom.branch == phantom.branch[-1]][-1]
+    start = phantom.entry_position - APPROACH * phantom.entry_rotation[:, 0]
+    resting = start - 3e-3 * phantom.entry_rotation[:, 2]  # phantom frame
+    towards = resting - sample
+    near = sample + 5e-8 * towards / np.linalg.norm(towards)
+    part = placed(replace(phantom, targets={"near": near}), "horizontal")
+    route = route_to(part, "near")
+    np.testing.assert_allclose(route.end, part.world(near[None])[0], atol=1e-12)
+    assert route.progress(part.world(resting[None])[0]) == 0.0
+    along = [route.progress(p) for p in route.points]
+    assert np.all(np.diff(along) > 0)
+    assert np.linalg.norm(np.diff(route.points, axis=0), axis=1).min() > 0.1e-3
+
+
 def test_a_target_outside_the_lumen_is_refused() -> None:
     from dataclasses import replace
 
@@ -218,6 +242,11 @@ def edit(change):
         (edit(lambda body: body["commands"][3].__setitem__(0, 0.17)), "one per control tick"),
         (edit(lambda body: body["commands"].pop(4)), "one per control tick"),
         (edit(lambda body: body["commands"][2].__setitem__(2, math.nan)), "NaN or infinity"),
+        (edit(lambda body: body["commands"][2].__setitem__(8, math.inf)), "NaN or infinity"),
+        (edit(lambda body: body["commands"][2].__setitem__(8, True)), "non-number"),
+        (edit(lambda body: body["commands"][2].__setitem__(8, 0.2)), "200 mm is off the stage"),
+        # an amplifier cannot drive 791 A: no rig made this recording
+        (edit(lambda body: body["commands"][5].__setitem__(2, 791.0)), "pair 2 for 791 A"),
         (
             edit(
                 lambda body: body.update(

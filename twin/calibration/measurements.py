@@ -28,7 +28,7 @@ import numpy as np
 
 from twin.datafile import check_spread, read_number_table
 from twin.errors import TwinError
-from twin.field import CoilSystem, FieldSource, currents_for_field
+from twin.field import CoilSystem, FieldSource, beyond_limits, currents_for_field
 from twin.model.chain import Chain
 from twin.sensors import Fibre
 from twin.sensors.fbg import BRAGG_SPACING
@@ -221,9 +221,9 @@ def _check_bands(path: Path, wavelengths: np.ndarray, fibre: Fibre) -> None:
 
 def _check_currents(path: Path, currents: np.ndarray, coils: CoilSystem) -> None:
     limits = coils.current_limits
-    over = np.abs(currents) > limits
-    if over.any():
-        row, pair = (int(i) for i in np.argwhere(over)[0])
+    beyond = beyond_limits(currents, limits)
+    if beyond is not None:
+        row, pair = beyond
         raise TwinError(
             f"{path} row {row + 2}: {currents[row, pair]:g} A on pair {pair + 1} exceeds its "
             f"{limits[pair]:g} A limit — currents must be in A"

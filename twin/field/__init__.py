@@ -8,7 +8,7 @@ windings, `load_calibration` the fitted (fast) model the plant steps with — bo
 
 from twin.field.biot_savart import BiotSavartField
 from twin.field.calibration import load_calibration
-from twin.field.coils import CoilPair, CoilSystem, load_coils
+from twin.field.coils import CoilPair, CoilSystem, beyond_limits, load_coils
 from twin.field.fitted import FittedField
 from twin.field.inverse import InverseResult, currents_for_field
 from twin.field.source import FieldSource
@@ -21,6 +21,7 @@ __all__ = [
     "FieldSource",
     "FittedField",
     "InverseResult",
+    "beyond_limits",
     "check_moments",
     "currents_for_field",
     "load_calibration",

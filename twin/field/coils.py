@@ -125,6 +125,16 @@ class CoilSystem:
         return workspace_contains(points, self.workspace_radius, self.workspace_height)
 
 
+def beyond_limits(currents: np.ndarray, limits: np.ndarray) -> tuple[int, int] | None:
+    """(row, pair) of the first of the (n, 3) currents, A, beyond its pair's limit; None when
+    all are within (to rounding: a current the inverse capped at its limit is within)."""
+    over = np.abs(np.asarray(currents, dtype=float).reshape(-1, 3)) > limits * (1 + 1e-12)
+    if not over.any():
+        return None
+    row, pair = np.argwhere(over)[0]
+    return int(row), int(pair)
+
+
 def workspace_contains(points: np.ndarray, radius: float, height: float) -> np.ndarray:
     """Which of the (n, 3) points lie in the cylinder r <= radius, |z| <= height / 2."""
     p = np.asarray(points, dtype=float).reshape(-1, 3)

@@ -19,7 +19,7 @@ import numpy as np
 from twin.datafile import check_spread, read_number_table
 from twin.errors import TwinError
 from twin.field.calibration import MAX_DEGREE, Calibration, CalibrationPlan, fit_rows
-from twin.field.coils import CoilSystem
+from twin.field.coils import CoilSystem, beyond_limits
 from twin.field.fitted import FittedField
 from twin.field.harmonic import basis_size
 
@@ -61,6 +61,13 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
             f"{coils.name} workspace — positions must be in mm in its frame, inside it"
         )
     check_spread(path, positions, "probe positions")
+    beyond = beyond_limits(table[:, 3:6], coils.current_limits)
+    if beyond is not None:
+        row, pair = beyond
+        raise TwinError(
+            f"{path} row {row + 2}: {table[row, 3 + pair]:g} A on pair {pair + 1} exceeds its "
+            f"{coils.current_limits[pair]:g} A limit — currents must be in A"
+        )
     return ProbeData(
         Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], table[:, 6:] * 1e-3
     )

@@ -27,7 +27,9 @@ from pydantic import ValidationError
 
 from twin import atomic
 from twin.errors import TwinError, validation_message
+from twin.field import beyond_limits
 from twin.loop import Command, Estimate, Sample
+from twin.model.mjcf import STAGE_STROKE
 
 if TYPE_CHECKING:
     from twin.scenario.schema import Scenario
@@ -183,25 +185,41 @@ def _row(row: object) -> list[float]:
     if not isinstance(row, list) or len(row) != ROW:
         raise ValueError(f"a command row must have {ROW} entries")
     *numbers, saturated, stage = row
+    if stage is not None:
+        numbers.append(stage)
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in numbers):
         raise ValueError("a command row holds a non-number")
-    if not isinstance(saturated, bool) or not (stage is None or isinstance(stage, int | float)):
-        raise ValueError("a command row's saturated flag or stage target is malformed")
-    values = [float(v) for v in numbers] + [float(saturated), math.nan if stage is None else stage]
-    if not all(math.isfinite(v) for v in values[:8]):
+    if not isinstance(saturated, bool):
+        raise ValueError("a command row's saturated flag is not true or false")
+    if not all(math.isfinite(v) for v in numbers):
         raise ValueError("a command row holds NaN or infinity")
-    return values
+    if stage is not None and abs(stage) > STAGE_STROKE / 2:
+        raise ValueError(
+            f"a stage target of {1e3 * stage:g} mm is off the stage's "
+            f"±{500 * STAGE_STROKE:g} mm stroke"
+        )
+    values = [float(v) for v in numbers[: ROW - 2]]
+    return [*values, float(saturated), math.nan if stage is None else float(stage)]
 
 
 class ReplayDriver:
     """A `Controller` that sends a recording's command for each tick; after its last tick it
     holds the last command."""
 
-    def __init__(self, recording: Recording, control_period: float) -> None:
+    def __init__(self, recording: Recording, control_period: float, limits: np.ndarray) -> None:
         if abs(recording.control_period - control_period) > 1e-9:
             raise TwinError(
                 f"the recording ticks every {recording.control_period:g} s but the scenario "
                 f"every {control_period:g} s — replay it with the scenario it was recorded with"
+            )
+        # The amplifiers cannot drive more: a recording that asks for it was not made here.
+        beyond = beyond_limits(recording.rows[:, 1:4], limits)
+        if beyond is not None:
+            tick, pair = beyond
+            raise TwinError(
+                f"the recording asks pair {pair + 1} for {recording.rows[tick, 1 + pair]:g} A "
+                f"at t = {recording.rows[tick, 0]:g} s, beyond its {limits[pair]:g} A limit — "
+                "it was not recorded on these coils"
             )
         self.recording = recording
 

@@ -22,6 +22,11 @@ from twin.phantoms.part import PhantomPart
 
 APPROACH = 25e-3  # m of straight route in front of the entry: the tip starts out there
 MIN_STEP = 1e-9  # m: coincident samples (a fork's shared point) are merged
+# m: a target this close to its nearest centreline sample takes the sample's place. Targets
+# and centreline are stored to different precision (1e-6 and 1e-4 mm), and the stub left
+# between them points anywhere: `Route.project` extends the last segment without end, so
+# along a stub a tip far off the route could read as past the target.
+SNAP = 0.1e-3
 
 
 @dataclass(frozen=True)
@@ -105,9 +110,12 @@ def route_to(part: PhantomPart, target: str) -> Route:
     path = _shortest_path(centreline, phantom.branch, phantom.entry_position, goal)
     points = centreline[path]
     radius = phantom.radius[path]
-    if np.linalg.norm(goal - points[-1]) > MIN_STEP:
+    if np.linalg.norm(goal - points[-1]) > SNAP:
         points = np.vstack([points, goal])
         radius = np.append(radius, clearance)
+    else:
+        points = np.vstack([points[:-1], goal])
+        radius = np.append(radius[:-1], min(radius[-1], clearance))
     entry_axis = phantom.entry_rotation[:, 0]
     start = phantom.entry_position - APPROACH * entry_axis
     points = np.vstack([start, points])

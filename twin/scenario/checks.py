@@ -9,7 +9,7 @@ import numpy as np
 
 from twin.controller.programme import FieldProgramme
 from twin.errors import TwinError
-from twin.field import CoilSystem, FieldSource, currents_for_field
+from twin.field import CoilSystem, FieldSource, beyond_limits, currents_for_field
 from twin.scenario.schema import ClosedLoop, Scenario, Schedule, Trajectory
 
 FEASIBILITY_SAMPLES = 64
@@ -73,3 +73,16 @@ def check_feasible(scenario: Scenario, controller: FieldProgramme, tip: np.ndarr
                 f"t = {t:.2f} s (only {100 * result.scale:.0f} % of it within the current "
                 "limits) — lower control.B_max_mT or the schedule's field"
             )
+
+
+def check_currents_within_limits(config: Schedule, limits: np.ndarray) -> None:
+    """A current schedule asks the amplifiers directly: a row beyond a coil's limit is a run
+    that would not do what it says (the currents would be cut), so it is refused."""
+    rows = config.rows()
+    beyond = beyond_limits(rows[:, 1:], limits)
+    if beyond is not None:
+        row, pair = beyond
+        raise TwinError(
+            f"control.points row {row + 1}: {rows[row, 1 + pair]:g} A on pair {pair + 1} "
+            f"exceeds its {limits[pair]:g} A limit — lower it"
+        )

@@ -68,7 +68,11 @@ def build_navigation(
     estimator = fused_estimator(parts, scenario, reconstruction_of(parts, scenario))
     if controller is None:
         period = control_period_of(parts, scenario)
-        controller = ReplayDriver(recording, period) if recording else autopilot_of(parts, scenario)
+        controller = (
+            ReplayDriver(recording, period, parts.limits)
+            if recording
+            else autopilot_of(parts, scenario)
+        )
     fbg = fibre_sensor(parts, scenario)
     return fused_loop(
         parts, scenario, estimator, controller, fbg, (stage, *parts.cameras), keep_samples

@@ -15,7 +15,11 @@ from twin.controller.stage import StageSchedule
 from twin.estimator.model import ModelEstimator
 from twin.loop import Controller, SimLoop
 from twin.quasistatic import uniform_field
-from twin.scenario.checks import check_feasible, check_path_in_workspace
+from twin.scenario.checks import (
+    check_currents_within_limits,
+    check_feasible,
+    check_path_in_workspace,
+)
 from twin.scenario.parts import Parts
 from twin.scenario.schema import Scenario, Schedule, Trajectory
 
@@ -57,5 +61,6 @@ def programme(parts: Parts, scenario: Scenario) -> FieldProgramme | CurrentSched
         )
     assert isinstance(c, Schedule)
     if c.kind == "currents":
+        check_currents_within_limits(c, limits)
         return CurrentSchedule(c.rows(), field_map, limits)
     return FieldSchedule(c.rows(), field_map, limits)
