@@ -40,8 +40,8 @@ def twin(tmp: Path, *args: str) -> subprocess.CompletedProcess:
     )
 
 
-def tube(path: Path, **kw) -> Path:
-    trimesh.creation.annulus(r_min=4.0, r_max=5.5, height=30.0, sections=32, **kw).export(path)
+def tube(path: Path, height: float = 30.0, **kw) -> Path:
+    trimesh.creation.annulus(r_min=4.0, r_max=5.5, height=height, sections=32, **kw).export(path)
     return path
 
 
@@ -64,6 +64,17 @@ def test_good_mesh_writes_the_folder(tmp_path: Path) -> None:
     assert again.returncode == 0 and "cached" in again.stdout
     key = load_phantom(tmp_path / "elsewhere" / "tube2").metadata["collider"]["cache_key"]
     assert key == p.metadata["collider"]["cache_key"]
+
+
+def test_a_placement_the_mesh_does_not_fit_is_left_out(tmp_path: Path) -> None:
+    """80 mm long: it fits PaCMag's 130 mm-wide workspace lying down, not its 65 mm height
+    standing up; the folder holds the placement a scenario can use, and says so."""
+    mesh = tube(tmp_path / "long.stl", height=80.0)
+    # (this coarse, fast decomposition keeps the 80 mm lumen's clearance to 0.4 mm)
+    result = twin(tmp_path, str(mesh), "--name", "long", *FAST, "--tolerance-mm", "0.5")
+    assert result.returncode == 0, result.stderr
+    assert "left out the vertical placement" in result.stdout
+    assert set(load_phantom(tmp_path / "phantoms" / "long").placements) == {"horizontal"}
 
 
 def _open_box(path: Path) -> Path:
@@ -90,11 +101,30 @@ def _nan(folder: Path) -> Path:
         (_nan, [], "mesh"),
         (lambda d: tube(d / "big.stl"), ["--scale", "1000"], "--scale"),
         (lambda d: tube(d / "seal.stl"), ["--threshold", "0.9", "--max-hulls", "1"], "threshold"),
+        (lambda d: tube(d / "long.stl", height=150.0), [], "does not fit"),
+        (lambda d: tube(d / "t.stl"), ["--threshold", "-1"], "--threshold"),
+        (lambda d: tube(d / "r.stl"), ["--centreline", "{negative}"], "must be positive"),
+        (lambda d: tube(d / "f.stl"), ["--centreline", "{beyond}"], "lies outside the mesh"),
     ],
-    ids=["unreadable", "empty", "not-watertight", "nan", "huge-scale", "sealed"],
+    ids=[
+        "unreadable",
+        "empty",
+        "not-watertight",
+        "nan",
+        "huge-scale",
+        "sealed",
+        "outside-the-workspace",
+        "bad-coacd-option",
+        "negative-lumen-radius",
+        "centreline-beyond-the-mesh",
+    ],
 )
 def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args, expected):
     mesh = make(tmp_path)
+    centrelines = {"negative": "0,0,14,-1\n0,0,0,-1\n0,0,-14,-1", "beyond": "0,0,14\n0,0,-500"}
+    for name, rows in centrelines.items():
+        (tmp_path / f"{name}.csv").write_text(f"x_mm,y_mm,z_mm,radius_mm\n{rows}\n")
+    args = [a.format(**{k: str(tmp_path / f"{k}.csv") for k in centrelines}) for a in args]
     before = snapshot(tmp_path)
     result = twin(tmp_path, str(mesh), "--name", "bad", *FAST, *args)
     assert result.returncode == 2, result.stderr

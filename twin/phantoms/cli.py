@@ -6,6 +6,7 @@ anything is written; the folder is written atomically.
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Annotated
@@ -15,6 +16,7 @@ import trimesh
 import typer
 
 from twin.errors import TwinError
+from twin.field import load_coils
 from twin.phantoms import checks, decompose
 from twin.phantoms.library import PLACED_CONFIGURATIONS, Placement, write_phantom
 
@@ -23,12 +25,15 @@ app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_
 mm = 1e-3
 WORKSPACE_SPAN = 130 * mm  # PaCMag's workspace is a 65 mm-radius, 65 mm-high cylinder
 MIN_SPAN = 2 * mm
+CENTRELINE_SLACK = 5 * mm
+MIN_THRESHOLD = 0.01  # CoACD's concavity threshold runs from 0.01 to 1
 
 
 def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
     """The mesh in metres (the file in mm, times `scale`), refused unless it is usable."""
     if not path.is_file():
-        raise TwinError(f"mesh {path} does not exist — check the path")
+        kind = "does not exist" if not path.exists() else "is not a regular file"
+        raise TwinError(f"mesh {path} {kind} — check the path")
     if path.suffix.lower() not in (".stl", ".obj"):
         raise TwinError(f"mesh {path} is not .stl or .obj — export it as STL or OBJ")
     try:
@@ -69,7 +74,30 @@ def read_centreline(path: Path, scale: float) -> tuple[np.ndarray, np.ndarray | 
         )
     points = rows[:, :3] * scale * mm
     radius = rows[:, 3] * scale * mm if rows.shape[1] >= 4 else None
+    if radius is not None and (radius <= 0).any():
+        row = int(np.argmax(radius <= 0))
+        raise TwinError(
+            f"centreline {path} row {row + 2}: radius_mm = {rows[row, 3]:g} — the lumen's "
+            "radius must be positive (or leave the column out to have it measured)"
+        )
+    if (np.linalg.norm(np.diff(points, axis=0), axis=1) == 0).all():
+        raise TwinError(f"centreline {path}: all its rows are the same point — give the path")
     return points, radius
+
+
+def check_centreline_in_mesh(path: Path, points: np.ndarray, mesh: trimesh.Trimesh) -> None:
+    """A centreline runs through the lumen: a sample beyond the mesh's bounds (by more than
+    CENTRELINE_SLACK, for one that starts just in front of the entry) is in other units or
+    belongs to another mesh."""
+    low, high = mesh.bounds[0] - CENTRELINE_SLACK, mesh.bounds[1] + CENTRELINE_SLACK
+    outside = ((points < low) | (points > high)).any(axis=1)
+    if outside.any():
+        row = int(np.argmax(outside))
+        where = ", ".join(f"{v / mm:g}" for v in points[row])
+        raise TwinError(
+            f"centreline {path} row {row + 2} at ({where}) mm lies outside the mesh — it must "
+            "run through the lumen, in the mesh's units"
+        )
 
 
 def estimate_centreline(mesh: trimesh.Trimesh, spacing: float = 1 * mm) -> np.ndarray:
@@ -121,6 +149,37 @@ def entry_pose(centreline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return centreline[0].copy(), np.column_stack([x, y, np.cross(x, y)])
 
 
+def _finer(threshold: float) -> str:
+    """What to try when CoACD's hulls are too coarse for the lumen."""
+    if threshold <= MIN_THRESHOLD:
+        return f"--threshold is at CoACD's finest ({MIN_THRESHOLD:g}): try a larger --resolution"
+    return f"try --threshold {max(MIN_THRESHOLD, threshold / 2):g} (now {threshold:g}; slower)"
+
+
+def fitting_placements(
+    mesh: trimesh.Trimesh, extent: float, entry_position: np.ndarray, entry_rotation: np.ndarray
+) -> dict[str, Placement]:
+    """The centred placements (entry on the tube's axis) that keep the whole mesh inside the
+    coils' workspace; refused when none does, as a scenario naming one would be."""
+    from twin.phantoms.part import centred_placement
+
+    coils = load_coils()
+    placements: dict[str, Placement] = {}
+    for configuration in PLACED_CONFIGURATIONS:
+        placement = centred_placement(extent, entry_position, configuration, entry_rotation)
+        world = mesh.vertices @ placement.rotation.T + placement.position
+        if coils.contains(world).all():
+            placements[configuration] = placement
+    if not placements:
+        size = " × ".join(f"{e / mm:.0f}" for e in mesh.extents)
+        raise TwinError(
+            f"the mesh ({size} mm) does not fit {coils.name}'s workspace (a "
+            f"{2e3 * coils.workspace_radius:.0f} mm-wide, {1e3 * coils.workspace_height:.0f} mm-"
+            "high cylinder) in any placement along the tube — cut it shorter or check --scale"
+        )
+    return placements
+
+
 @app.command("import")
 def import_mesh(
     file: Annotated[Path, typer.Argument(help="The wall as a watertight .stl or .obj, in mm.")],
@@ -131,13 +190,19 @@ def import_mesh(
         typer.Option(help="CSV x_mm,y_mm,z_mm[,radius_mm]; estimated for one channel if absent."),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Parent folder; default ./phantoms.")] = None,
-    threshold: Annotated[float, typer.Option(help="CoACD concavity threshold.")] = 0.05,
-    max_hulls: Annotated[int, typer.Option(help="CoACD max_convex_hull (-1: no limit).")] = -1,
-    resolution: Annotated[int, typer.Option(help="CoACD sampling resolution.")] = 2000,
-    mcts_iterations: Annotated[int, typer.Option(help="CoACD MCTS iterations.")] = 150,
-    preprocess_resolution: Annotated[int, typer.Option(help="CoACD voxel resolution.")] = 50,
+    threshold: Annotated[
+        float, typer.Option(min=MIN_THRESHOLD, max=1.0, help="CoACD concavity threshold, 0.01-1.")
+    ] = 0.05,
+    max_hulls: Annotated[
+        int, typer.Option(min=-1, help="CoACD max_convex_hull (-1: no limit).")
+    ] = -1,
+    resolution: Annotated[int, typer.Option(min=100, help="CoACD sampling resolution.")] = 2000,
+    mcts_iterations: Annotated[int, typer.Option(min=1, help="CoACD MCTS iterations.")] = 150,
+    preprocess_resolution: Annotated[
+        int, typer.Option(min=10, help="CoACD voxel resolution.")
+    ] = 50,
     tolerance_mm: Annotated[
-        float, typer.Option(help="How far a hull may reach into the lumen's radius.")
+        float, typer.Option(min=0.0, help="How far a hull may reach into the lumen's radius.")
     ] = 0.2,
 ) -> None:
     """Decompose a user's mesh with CoACD and write a phantom folder, checked for an open lumen."""
@@ -146,6 +211,7 @@ def import_mesh(
     mesh = read_mesh(file, scale)
     if centreline is not None:
         points, radius = read_centreline(centreline, scale)
+        check_centreline_in_mesh(centreline, points, mesh)
     else:
         points, radius = estimate_centreline(mesh), None
     distance = checks.surface_distance(mesh, points)
@@ -156,6 +222,9 @@ def import_mesh(
             "lumen — check the centreline's units and --scale"
         )
     radius = distance if radius is None else radius
+    entry_position, entry_rotation = entry_pose(points)
+    extent = float(np.max(((mesh.vertices - entry_position) @ entry_rotation)[:, 0]))
+    placements = fitting_placements(mesh, extent, entry_position, entry_rotation)
     params = decompose.CoacdParams(
         threshold=threshold,
         max_convex_hull=max_hulls,
@@ -170,23 +239,16 @@ def import_mesh(
     if not report.open:
         raise TwinError(
             f"CoACD's {len(hulls)} hulls seal the lumen at {report.sealed_samples} centreline "
-            f"samples — try a smaller --threshold (now {threshold:g}) or no --max-hulls"
+            f"samples — {_finer(threshold)} or no --max-hulls"
         )
     if not report.clearance_kept:
         where = np.round(points[report.worst_sample] / mm, 1).tolist()
         raise TwinError(
             f"a hull reaches {report.worst_intrusion / mm:.2f} mm into the lumen at {where} mm "
-            f"(tolerance {tolerance_mm:g} mm) — try a smaller --threshold"
+            f"(tolerance {tolerance_mm:g} mm) — {_finer(threshold)}, or allow it with "
+            f"--tolerance-mm {math.ceil(report.worst_intrusion / mm * 10) / 10:g}"
         )
-    entry_position, entry_rotation = entry_pose(points)
     folder = (out if out is not None else Path("phantoms")) / name
-    extent = float(np.max(((mesh.vertices - entry_position) @ entry_rotation)[:, 0]))
-    from twin.phantoms.part import centred_placement
-
-    placements: dict[str, Placement] = {
-        c: centred_placement(extent, entry_position, c, entry_rotation)
-        for c in PLACED_CONFIGURATIONS
-    }
     write_phantom(
         folder,
         name=name,
@@ -217,6 +279,12 @@ def import_mesh(
             "centreline": "given" if centreline is not None else "estimated",
         },
     )
+    for configuration in PLACED_CONFIGURATIONS:
+        if configuration not in placements:
+            typer.echo(
+                f"left out the {configuration} placement: the mesh does not fit the workspace "
+                "that way (place it with phantom.position_mm)"
+            )
     typer.echo(
         f"wrote {folder}: {len(hulls)} hulls ({'cached' if cached else f'{seconds:.1f} s'}), "
         f"worst intrusion {report.worst_intrusion / mm:.3f} mm"

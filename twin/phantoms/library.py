@@ -153,8 +153,12 @@ def load_phantom(name_or_path: str | Path) -> Phantom:
     where = f"phantom {folder}"
     if not folder.is_dir():
         known = ", ".join(shipped()) or "none"
+        looked = (
+            "" if folder.is_absolute() else f" ({folder.absolute()}: from the working directory)"
+        )
         raise TwinError(
-            f"{where} is neither a shipped phantom ({known}) nor a folder — check the name"
+            f"{where} is neither a shipped phantom ({known}) nor a folder{looked} — check the "
+            "name, or the path"
         )
     try:
         meta = tomllib.loads((folder / "phantom.toml").read_text())
