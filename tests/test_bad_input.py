@@ -97,6 +97,13 @@ SCENARIO_CASES = [
     ("not toml", OPEN + "[[[", "not valid TOML"),
     ("not utf-8", "name = \udcff", "UTF-8"),
     ("empty", "", "missing key"),
+    (
+        "currents beyond the amplifiers",
+        'name = "amps"\nmanipulator = "long"\nconfiguration = "vertical"\nmagnets = 2\n'
+        'duration_s = 2\n[rates]\ncontrol_hz = 10\n[control]\nkind = "currents"\n'
+        "points = [[0, 0, 0, 0], [2, 40, 0, 0]]\n",
+        "row 2: 40 A on pair 1 exceeds its 20 A limit",
+    ),
 ]
 
 
@@ -130,6 +137,7 @@ def test_a_bad_scenario_is_refused_in_one_line(
         (["run", "missing.toml"], "does not exist"),
         (["run", "."], "not a regular file"),
         (["design", "nosuch"], "unknown design"),
+        (["field", "fit", "--hold-out", "0.5", "--out", "x.json"], "--measurements"),
     ],
 )
 def test_usage_errors_are_one_line_naming_the_argument(
@@ -144,6 +152,26 @@ def test_usage_errors_are_one_line_naming_the_argument(
     refused(capsys, args, pattern)
     assert snapshot(tmp_path) == {}
     assert snapshot(CALIBRATION) == shipped
+
+
+def test_two_scenarios_of_one_name_are_refused_before_either_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """They would write one folder: the second run would replace the first's results."""
+    (tmp_path / "a.toml").write_text(OPEN)
+    (tmp_path / "b.toml").write_text(edit(OPEN, "duration_s = 43", "duration_s = 40"))
+    args = ["run", str(tmp_path / "a.toml"), str(tmp_path / "b.toml")]
+    before = snapshot(tmp_path)
+    refused(capsys, [*args, "--out", str(tmp_path / "out")], "named 'vertical_square_15mT'")
+    assert snapshot(tmp_path) == before
+
+
+def test_a_scenario_saved_with_a_byte_order_mark_reads_as_without(tmp_path: Path) -> None:
+    from twin.scenario.schema import load_scenario
+
+    (tmp_path / "plain.toml").write_text(OPEN)
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + OPEN.encode())
+    assert load_scenario(tmp_path / "bom.toml") == load_scenario(tmp_path / "plain.toml")
 
 
 def test_a_scenario_name_never_replaces_what_twin_did_not_write(
@@ -214,3 +242,38 @@ def test_a_full_disk_is_one_line_and_leaves_nothing_behind(
     line = refused(capsys, ["run", str(path), "--out", str(tmp_path / "out"), "--no-progress"], "")
     assert "report.md" in line and "No space left on device" in line
     assert snapshot(tmp_path) == before
+
+
+def test_mujoco_warnings_become_held_warnings_not_a_log_in_the_users_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """MuJoCo's own handler prints mid-run and appends to MUJOCO_LOG.TXT wherever twin runs;
+    the CLI turns them into its held one-line warnings, and gives the handler back."""
+    import warnings
+
+    import mujoco
+    import numpy as np
+
+    from twin.cli import _held
+
+    monkeypatch.chdir(tmp_path)
+    previous = mujoco.get_mju_user_warning()
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    data = mujoco.MjData(model)
+    data.qpos[0] = np.nan
+    mujoco.set_mju_user_warning(_held(None))
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            mujoco.mj_step(model, data)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    assert [str(w.message) for w in caught] == [
+        "MuJoCo: Nan, Inf or huge value in QPOS at DOF 0. The simulation is unstable. "
+        "Time = 0.0000."
+    ]
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert run_cli(["design", "long"]) == 0
+    assert mujoco.get_mju_user_warning() is previous

@@ -86,6 +86,8 @@ def test_a_saturating_request_is_reported_and_the_run_goes_on(tmp_path: Path) ->
     health = loop.health.as_dict()
     assert health["saturated_fraction"] > 0.2 and not health["stopped_early"]
     assert any(s.command.saturated for s in loop.samples)
+    # a run that did not get the field it asked for is not a healthy one
+    assert not health["ok"] and any(p.startswith("saturated on ") for p in health["problems"])
 
 
 def test_a_sensor_dropout_is_reported_and_bridged_by_the_model(tmp_path: Path) -> None:

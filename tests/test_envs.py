@@ -197,6 +197,7 @@ def test_the_vertical_placement_hangs_the_tube_into_the_phantom() -> None:
         ("heart", "A", {"images": "yes"}, "images"),
         ("heart", "A", {"speed": 3.0}, "speed"),
         ("heart", "A", {"control_hz": 500.0}, "control_hz"),  # above the physics rate
+        ("heart", "A", {"control_hz": 30.0}, "33.3333 Hz (6 steps)"),  # 6.67 steps of 5 ms
         ("heart", "A", {"placement": "sideways"}, "placement"),
         ("heart", "A", {"time_limit_s": 0.01}, "time_limit_s"),
     ],

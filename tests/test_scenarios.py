@@ -17,6 +17,14 @@ TWIN = [sys.executable, "-m", "twin.cli"]
 HEADLINE = SCENARIOS / "vertical_square_15mT.toml"
 
 
+def _not_json(constant: str) -> None:
+    raise ValueError(f"{constant} is not JSON: a reader other than Python's refuses the file")
+
+
+# JSON has no NaN or Infinity; Python's reader takes them unless told not to
+STRICT = {"parse_constant": _not_json}
+
+
 def twin(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*TWIN, *args], capture_output=True, text=True, cwd=cwd, timeout=900)
 
@@ -73,7 +81,7 @@ def test_all_scenarios_write_table_two(all_runs: Path) -> None:
     assert len(scenarios) >= 15
     for path in scenarios:
         assert f"| {path.stem} |" in table
-        metrics = json.loads((all_runs / path.stem / "metrics.json").read_text())
+        metrics = json.loads((all_runs / path.stem / "metrics.json").read_text(), **STRICT)
         health = metrics["health"]
         if "navigation" in metrics:
             assert f"| {path.stem} | " in table.split("## Navigation")[1]

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import warnings
+from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
+import mujoco
 import typer
 
 from twin.bench.cli import app as bench_app
@@ -66,6 +69,13 @@ def run(
     prepared = [prepare(path) for path in paths]  # every input error before any output
     if replay is not None:
         prepared.append(prepare(replay, replay=True))
+    names = [p.scenario.name for p in prepared]
+    twice = next((n for n in names if names.count(n) > 1), None)
+    if twice is not None:  # the second would replace the first's folder
+        raise TwinError(
+            f"two of the scenarios are named '{twice}' and would write the same folder "
+            f"{out / twice} — give each its own name (or name each file once)"
+        )
     atomic.check_writable(out)
     for p in prepared:
         atomic.check_replaceable(out / p.scenario.name, "folder", overwrite=False)
@@ -197,7 +207,25 @@ def view(
 
 
 def main() -> None:
+    # Terminated, a run cleans up as an interrupted one does: no temporary folder is left.
+    signal.signal(signal.SIGTERM, _interrupt)
     sys.exit(run_cli(sys.argv[1:]))
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _held(previous: Callable[[str], None] | None) -> Callable[[str], None]:
+    """MuJoCo's warnings as the CLI's held-back warnings, not printed raw mid-run and
+    appended to a MUJOCO_LOG.TXT in the user's folder; the runs count them in their health."""
+
+    def warn(message: str) -> None:
+        warnings.warn(f"MuJoCo: {' '.join(message.split())}", RuntimeWarning, stacklevel=1)
+        if previous is not None:
+            previous(message)
+
+    return warn
 
 
 def run_cli(args: list[str]) -> int:
@@ -206,6 +234,8 @@ def run_cli(args: list[str]) -> int:
     Library warnings are held back: printed as one line each after a successful command,
     dropped when the command fails (the error line says all that matters)."""
     command = typer.main.get_command(app)
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_held(previous))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
@@ -228,6 +258,8 @@ def run_cli(args: list[str]) -> int:
             return fail(f"cannot use{where}: {error.strerror or error}")
         except MemoryError:
             return fail("out of memory — ask for fewer points, samples or a shorter run")
+        finally:
+            mujoco.set_mju_user_warning(previous)
     for line in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
         typer.echo(f"warning: {line}", err=True)
     return code if isinstance(code, int) else 0

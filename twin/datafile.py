@@ -27,7 +27,8 @@ def load_data(path: Path, schema: type[Schema], what: str) -> tuple[Schema, byte
     """The validated contents of a TOML file, and its raw bytes (for hashing)."""
     data = read_bytes(path, what)
     try:
-        raw = tomllib.loads(data.decode())
+        # utf-8-sig: an editor that saves a byte-order mark still saves TOML
+        raw = tomllib.loads(data.decode("utf-8-sig"))
     except UnicodeDecodeError as error:
         raise TwinError(f"{what} file {path} is not UTF-8 text: {error.reason}") from None
     except tomllib.TOMLDecodeError as error:
@@ -135,6 +136,11 @@ def check_spread(path: Path, points: np.ndarray, what: str) -> None:
     """Refuse `points` (n, 3) in m, read from the mm columns of `path`, that lie within
     MIN_SPREAD of each other: most likely metres."""
     spread = float(np.ptp(points, axis=0).max())
+    if len(points) > 1 and spread == 0:
+        raise TwinError(
+            f"{path}: the {len(points)} {what} are all the same point — give measurements "
+            "at different positions"
+        )
     if len(points) > 1 and spread < MIN_SPREAD:
         raise TwinError(
             f"{path}: the {len(points)} {what} lie within {1e3 * spread:.3g} mm of each other "

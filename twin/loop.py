@@ -267,6 +267,11 @@ class Health:
         if not self.ticks:
             found.append("no samples were recorded: the run is shorter than a control period")
         found += [f"MuJoCo warned {n}× '{name}'" for name, n in self.mujoco_warnings.items()]
+        if self.saturated_ticks:
+            found.append(
+                f"saturated on {self.saturated_ticks} of {self.ticks} ticks: the field the "
+                "controller wanted was cut to what the coils (or its max_field_mT) allow"
+            )
         if self.past_stop_ticks:
             found.append(f"flexures past their stops on {self.past_stop_ticks} ticks")
         if self.worst_wall_depth > self.walls.depth_limit:

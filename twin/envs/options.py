@@ -76,6 +76,16 @@ class Options(BaseModel):
                 f"control_hz = {self.control_hz:g} Hz is above the physics rate "
                 f"({physics_hz:g} Hz) — choose a lower rate"
             )
+        steps = physics_hz / self.control_hz
+        if abs(steps - round(steps)) > 1e-4 * steps:
+            # a scenario's rate runs at the nearest whole step and its report says so; an
+            # agent has no report, and its control_timestep would silently differ
+            near = sorted({max(1, math.floor(steps)), math.ceil(steps)})
+            rates = " or ".join(f"{physics_hz / n:.6g} Hz ({n} steps)" for n in near)
+            raise ValueError(
+                f"control_hz = {self.control_hz:g} Hz is not a whole number of "
+                f"{1e3 / physics_hz:g} ms physics steps — use {rates}"
+            )
         if self.time_limit_s * self.control_hz < 1:
             raise ValueError(
                 f"time_limit_s ({self.time_limit_s:g}) is shorter than one control period "

@@ -161,7 +161,8 @@ def calibrate(coils: CoilSystem, plan: CalibrationPlan) -> Calibration:
 def check_current(calibration: Calibration, coils: CoilSystem, source: str | Path) -> None:
     if calibration.coils_sha256 != coils.sha256:
         raise TwinError(
-            f"{source} was fitted for another version of the coil file — run `twin field fit`"
+            f"{source} was fitted for another version of the coil file — fit one for it "
+            "(`twin field fit --coils COILS.toml --out FILE`) and pass it with --calibration"
         )
 
 

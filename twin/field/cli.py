@@ -17,6 +17,7 @@ if TYPE_CHECKING:  # the commands import the field package lazily, to start fast
 
 app = typer.Typer(no_args_is_help=True)
 MAX_POINTS = 1_000_000  # held-out or probe points: ~1 GB of work arrays at most
+HOLD_OUT = 0.2  # share of measured rows held out of the fit, by default
 
 CoilsOption = Annotated[
     Path | None, typer.Option("--coils", help="Coil-system file (default: the shipped PaCMag).")
@@ -53,7 +54,7 @@ def fit(
     ] = None,
     hold_out: Annotated[
         float, typer.Option("--hold-out", help="Share of the measured rows held out of the fit.")
-    ] = 0.2,
+    ] = HOLD_OUT,
     as_json: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")] = False,
 ) -> None:
     """(Re)build the calibration: probe measurements (synthetic, or a lab's), then a fit."""
@@ -71,6 +72,8 @@ def fit(
             measurements, degree, hold_out, seed, coils, path, replace_shipped, as_json
         )
         return
+    if hold_out != HOLD_OUT:
+        raise TwinError("--hold-out picks measured rows: give --measurements FILE too")
     check_bounds("--points", points, 1, MAX_POINTS)
     check_bounds("--current-vectors", current_vectors, 3, 1000)
     check_bounds("--degree", degree, 1, 12)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -211,7 +212,19 @@ def _closed_loop_rows(metrics: dict[str, Any], paper: dict[str, float]) -> list[
 
 
 def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
-    path.write_text(json.dumps(metrics, indent=2) + "\n")
+    """As JSON, which has no NaN: a figure with nothing behind it (the vision error of a run
+    without vision) is null, so any JSON reader can read the file."""
+    path.write_text(json.dumps(_nulled(metrics), indent=2, allow_nan=False) + "\n")
+
+
+def _nulled(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _nulled(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_nulled(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def plot_closed_loop(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
