@@ -17,12 +17,13 @@ import pytest
 from test_viewer_app import wait_until
 
 from twin.cli import run_cli
+from twin.errors import TwinError
 from twin.navigation.progress import reached_targets
 from twin.navigation.replay import fingerprint, load_recording
 from twin.paths import ASSETS, SCENARIOS
 from twin.scenario.schema import Scenario, load_scenario
 from twin.viewer import Session, Viewer, from_scenario
-from twin.viewer.app import Start
+from twin.viewer.app import Start, opens_playing
 from twin.viewer.rehearsal import phantom_scenario, scenario_toml
 from twin.viewer.rehearsal_panel import FORCE_ABOVE, FORCE_OK, force_html
 
@@ -38,6 +39,14 @@ def artery_rehearsal(folder: Path, duration_s: float) -> Path:
     path = folder / "artery_rehearsal.toml"
     path.write_text(text)
     return path
+
+
+def paused_artery(start: Callable[..., Viewer], folder: Path):
+    """A 30 s artery rehearsal in a viewer, paused: the viewer, its panel, the rehearsal."""
+    session = from_scenario(load_scenario(artery_rehearsal(folder, 30)))
+    viewer = start(session, running=False)
+    assert session.rehearsal is not None
+    return viewer, viewer.controls.rehearsal, session.rehearsal
 
 
 @pytest.fixture
@@ -150,9 +159,44 @@ def test_a_rehearsal_recorded_in_the_viewer_replays_headless_to_the_same_tip_pat
     assert moved > 1e-3  # the path compared is not a tip standing still
 
 
+def test_after_a_reset_the_panel_shows_the_steering_the_reset_restored(
+    start: Callable[..., Viewer], tmp_path: Path
+) -> None:
+    viewer, panel, r = paused_artery(start, tmp_path)
+    wait_until(lambda: panel.phantom.value == "artery", 10.0, "the panel's first refresh")
+    start_steering = r.controller.steering
+    for key in "IIIR":  # θ_y up three times, the stage on: as a person steers
+        panel.press(key)
+    assert panel.theta_y.value == round(math.degrees(start_steering.angles[0]) + 6.0, 1)
+    viewer.reset()
+    assert r.controller.steering == start_steering
+    shown = (round(math.degrees(start_steering.angles[0]), 1), 0.0)
+    wait_until(
+        lambda: (panel.theta_y.value, panel.speed.value) == shown,
+        10.0,
+        "the sliders showing the restored steering",
+    )
+
+
+def test_a_recording_is_saved_only_into_a_folder_that_exists(
+    start: Callable[..., Viewer], tmp_path: Path
+) -> None:
+    """The path comes from a browser: it must not make folders on the server."""
+    session = from_scenario(load_scenario(artery_rehearsal(tmp_path, 1)))
+    viewer = start(session, speed=None, running=False)
+    viewer.play()
+    assert viewer.wait_finished(60)
+    with pytest.raises(TwinError, match="does not exist"):
+        viewer.save_recording(tmp_path / "no" / "such" / "rehearsal.json")
+    assert not (tmp_path / "no").exists()
+
+
 def test_twin_view_starts_a_phantom_rehearsal() -> None:
     session = Start(phantom="artery", target="external_end").session()
     assert session.rehearsal is not None
+    # paused for the person who steers it; a scenario that is no rehearsal plays at once
+    assert not opens_playing(session)
+    assert opens_playing(Start(SCENARIOS / "closed_line_rig_6Hz.toml").session())
     assert session.rehearsal.targets.names == ("external_end", "internal_end")
     assert session.scenario.tip_camera is not None  # the live tip camera in the panel
 
@@ -195,11 +239,7 @@ def test_the_wall_force_turns_red_above_its_limit() -> None:
 def test_the_panels_keys_steer_and_another_phantom_reloads_the_session(
     start: Callable[..., Viewer], tmp_path: Path
 ) -> None:
-    session = from_scenario(load_scenario(artery_rehearsal(tmp_path, 30)))
-    viewer = start(session, running=False)
-    panel = viewer.controls.rehearsal
-    r = session.rehearsal
-    assert r is not None
+    viewer, panel, r = paused_artery(start, tmp_path)
     panel.press("I")
     panel.press("I")
     panel.press("J")
@@ -222,7 +262,7 @@ def test_the_panels_keys_steer_and_another_phantom_reloads_the_session(
     )
     panel.select_phantom("heart")
     loaded = viewer.session
-    assert loaded is not session and loaded.rehearsal is not None
+    assert loaded.rehearsal is not None and loaded.rehearsal is not r  # a new session
     assert loaded.scenario.navigated().label == "heart"
     assert loaded.scenario.navigated().placement == "horizontal"  # kept from the artery's
     assert viewer.controls.scenario.value == loaded.scenario.name

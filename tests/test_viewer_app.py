@@ -287,6 +287,30 @@ def test_field_slider_moves_the_simulated_tip(start: Callable[..., Viewer]) -> N
     np.testing.assert_allclose(viewer.snapshot.truth.field_at_tip, expected, rtol=0.02, atol=2e-4)
 
 
+def test_a_field_typed_past_its_slider_or_not_a_number_is_not_taken(
+    start: Callable[..., Viewer],
+) -> None:
+    """A slider's number box sends what is typed until it loses focus: -20 mT reversed the
+    field (the status still read 20 mT), 720° and 100 mT were taken, and "nan" later zeroed
+    the field. The server keeps the range and shows the value it took."""
+    viewer = start(free_steering("long", "vertical"), speed=None, running=False)
+    controls = viewer.controls
+    controls.tilt.value = 40.0
+    wanted = viewer.session.manual.wanted.copy()
+    controls.magnitude.value = -20.0  # as a box sends it on Enter
+    assert controls.magnitude.value == 0.0
+    np.testing.assert_allclose(viewer.session.manual.wanted, 0.0, atol=1e-15)
+    controls.magnitude.value = 20.0
+    np.testing.assert_allclose(viewer.session.manual.wanted, wanted, atol=1e-15)
+    controls.magnitude.value = math.nan
+    assert controls.magnitude.value == 20.0  # the value it had, shown back
+    np.testing.assert_allclose(viewer.session.manual.wanted, wanted, atol=1e-15)
+    controls.azimuth.value = 720.0
+    assert controls.azimuth.value == 180.0
+    controls.magnitude.value = 1400.0  # what the box sent for "1e400"
+    assert controls.magnitude.value == controls.magnitude.max
+
+
 def test_choosing_a_tube_or_a_scenario_rebuilds_the_loop(start: Callable[..., Viewer]) -> None:
     viewer = start(free_steering("long", "vertical"), scenarios=shipped_scenarios())
     controls = viewer.controls

@@ -264,6 +264,8 @@ class Viewer:
             raise TwinError("this session is no rehearsal — load a navigation scenario")
         if not len(taken[0].rows):
             raise TwinError("nothing to record yet — run the rehearsal first")
+        if not path.parent.is_dir():  # a browser must not make folders on the server
+            raise TwinError(f"folder {path.parent} does not exist — save into one that does")
         taken[0].save(path)
         return len(taken[0].rows)
 
@@ -623,12 +625,19 @@ class Start:
         return from_scenario(scenario, source, self.scenario_file.parent)
 
 
+def opens_playing(session: Session) -> bool:
+    """A scenario opens playing; a rehearsal waits for the person who steers it (playing, it
+    would run out unsteered before anybody opened the page)."""
+    return session.rehearsal is None
+
+
 def serve(start: Start, host: str, port: int) -> None:
-    """`twin view`: free steering, or the given scenario playing; serve until Ctrl-C."""
+    """`twin view`: free steering, or the given scenario playing (a rehearsal paused);
+    serve until Ctrl-C."""
     check_address(host, port)
     scenarios = shipped_scenarios()
     session = start.session()
-    viewer = Viewer(session, scenarios, host=host, port=port)
+    viewer = Viewer(session, scenarios, host=host, port=port, running=opens_playing(session))
     try:  # from the moment it serves: a Ctrl-C after the URL is printed ends it cleanly
         typer.echo(f"twin view: open {viewer.url}")
         if not is_loopback(host):

@@ -36,7 +36,7 @@ from twin.viewer.session import (
     free_steering,
     from_scenario,
 )
-from twin.viewer.widgets import plot, plotted, set_value
+from twin.viewer.widgets import in_range, plot, plotted, set_value
 
 if TYPE_CHECKING:
     from twin.viewer.app import Snapshot, Viewer
@@ -129,6 +129,8 @@ class Controls:
             self.magnitude = gui.add_slider(
                 "magnitude (mT)", min=0.0, max=MAX_FIELD_MT, step=0.5, initial_value=FREE_FIELD_MT
             )
+            # each field slider's last value in range, by label: what a bad entry falls back to
+            self._taken = {s.label: s.value for s in (self.tilt, self.azimuth, self.magnitude)}
         with gui.add_folder("Status"):
             self.status = gui.add_markdown("")
         with gui.add_folder("Legend", expand_by_default=False):
@@ -170,19 +172,21 @@ class Controls:
 
     def wanted_field(self, configuration: Configuration) -> np.ndarray:
         """The field (T) the sliders ask for in the given configuration's base frame."""
-        rotation = field_rotation(
-            configuration, math.radians(self.tilt.value), math.radians(self.azimuth.value)
-        )
-        return rotation[:, 0] * self.magnitude.value * 1e-3
+        return self._field_rotation(configuration)[:, 0] * self._value(self.magnitude) * 1e-3
+
+    def _value(self, slider: viser.GuiSliderHandle[float]) -> float:
+        """What the slider last held in range (its box may hold a value being typed)."""
+        return self._taken[slider.label]
+
+    def _field_rotation(self, configuration: Configuration) -> np.ndarray:
+        tilt, azimuth = self._value(self.tilt), self._value(self.azimuth)
+        return field_rotation(configuration, math.radians(tilt), math.radians(azimuth))
 
     def _configuration(self) -> Configuration:
         return CONFIGURATION_LABELS[self.configuration.value]
 
     def _handle_wxyz(self) -> np.ndarray:
-        rotation = field_rotation(
-            self._configuration(), math.radians(self.tilt.value), math.radians(self.azimuth.value)
-        )
-        return vtf.SO3.from_matrix(rotation).wxyz
+        return vtf.SO3.from_matrix(self._field_rotation(self._configuration())).wxyz
 
     def _connect(self) -> None:
         viewer = self.viewer
@@ -223,7 +227,13 @@ class Controls:
         @self.tilt.on_update
         @self.azimuth.on_update
         @self.magnitude.on_update
-        def _(_: viser.GuiEvent) -> None:
+        def _(event: viser.GuiEvent) -> None:
+            slider = event.target
+            value = in_range(slider, self._taken[slider.label])
+            if value != slider.value:  # shown back in range; that update comes here again
+                set_value(slider, value)
+                return
+            self._taken[slider.label] = value
             viewer.set_field(self.wanted_field(self._configuration()))
             if not getattr(self._in_handle_callback, "active", False):
                 self.handle.wxyz = self._handle_wxyz()

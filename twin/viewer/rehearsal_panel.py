@@ -84,6 +84,9 @@ class RehearsalPanel:
         server = viewer.server
         gui = server.gui
         self._generation = -1
+        # what the sliders show (or were set to): the controller's steering is shown again
+        # whenever it differs, as after a reset, an autopilot tick or a running stage
+        self._shown: Steering | None = None
         # each target: a sphere of the reach's radius, coloured by its state, and a label
         # over everything (the phantom's wall hides the sphere)
         self._targets: list[viser.IcosphereHandle] = []
@@ -225,10 +228,12 @@ class RehearsalPanel:
         r = self.viewer.session.rehearsal
         if r is not None and r.controller.mode == "manual":
             r.controller.steer(**changes)
+            self._shown = r.controller.steering
 
     # What a person sees (the GUI thread, at GUI_HZ).
 
     def show_steering(self, s: Steering) -> None:
+        self._shown = s
         set_value(self.theta_y, round(math.degrees(s.angles[0]), 1))
         set_value(self.theta_z, round(math.degrees(s.angles[1]), 1))
         set_value(self.magnitude, round(s.field * 1e3, 1))
@@ -251,7 +256,7 @@ class RehearsalPanel:
         manual = view.mode == "manual"
         for slider in (self.theta_y, self.theta_z, self.magnitude, self.stage, self.speed):
             slider.disabled = not manual
-        if not manual or view.steering.stage_speed:
+        if not manual or view.steering != self._shown:
             self.show_steering(view.steering)
         self._show_mode(view.mode)
         self._show_targets(view)

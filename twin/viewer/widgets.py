@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
@@ -26,6 +27,16 @@ def set_value(handle: viser.GuiInputHandle[T], value: T) -> None:
     """`handle.value = value`. viser's setter works, but mypy cannot see it: viser defines a
     method between the property's getter and its `@value.setter`, so the setter is lost."""
     handle.value = value  # type: ignore[misc]
+
+
+def in_range(handle: viser.GuiSliderHandle[float], fallback: float) -> float:
+    """A slider's value within its range, or `fallback` where it is not a number. Its number
+    box sends what is typed (-20, 1e400, nan) until it loses focus: the server must not take
+    that as it comes."""
+    value = handle.value
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        return fallback
+    return float(min(max(value, handle.min), handle.max))
 
 
 def plot(gui: viser.GuiApi, title: str, names: tuple[str, ...]) -> viser.GuiUplotHandle:
