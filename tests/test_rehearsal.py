@@ -178,6 +178,20 @@ def test_after_a_reset_the_panel_shows_the_steering_the_reset_restored(
     )
 
 
+def test_a_steering_value_that_is_not_a_number_is_not_taken(tmp_path: Path) -> None:
+    """The panel's boxes send what is typed: "nan" in |B| made the field NaN (the run then
+    stopped, the plant non-finite). The steering keeps its value; the panel shows it back."""
+    session = from_scenario(load_scenario(artery_rehearsal(tmp_path, 1)))
+    assert session.rehearsal is not None
+    controller = session.rehearsal.controller
+    controller.steer(field=0.02, angles=(0.1, -0.1), stage=-0.03)
+    kept = controller.steering
+    controller.steer(field=math.nan)
+    controller.steer(angles=(math.nan, 0.2))
+    controller.steer(stage=math.inf)
+    assert controller.steering == kept
+
+
 def test_a_recording_is_saved_only_into_a_folder_that_exists(
     start: Callable[..., Viewer], tmp_path: Path
 ) -> None:

@@ -76,9 +76,11 @@ class Rehearsal:
         return self.autopilot.current
 
     def steer(self, **changes: float | tuple[float, float]) -> None:
-        """Set some of the steering's fields (SI), kept within the rig's bounds."""
+        """Set some of the steering's fields (SI), kept within the rig's bounds; a value that
+        is not a number (a browser's box sends what is typed) is not taken."""
+        taken = {k: v for k, v in changes.items() if np.isfinite(v).all()}
         with self._lock:
-            self._steering = self._bounded(replace(self._steering, **changes))  # type: ignore[arg-type]
+            self._steering = self._bounded(replace(self._steering, **taken))  # type: ignore[arg-type]
 
     def nudge(
         self,

@@ -227,8 +227,11 @@ class RehearsalPanel:
     def _steer(self, **changes: Any) -> None:
         r = self.viewer.session.rehearsal
         if r is not None and r.controller.mode == "manual":
+            before = r.controller.steering
             r.controller.steer(**changes)
-            self._shown = r.controller.steering
+            after = r.controller.steering
+            # nothing taken (not a number, or already at its bound): show the steering back
+            self._shown = after if after != before else None
 
     # What a person sees (the GUI thread, at GUI_HZ).
 
