@@ -137,6 +137,9 @@ def test_the_autopilot_reaches_every_shipped_target_headless(
     assert not metrics["health"]["mujoco_warnings"] and not metrics["health"]["non_finite"]
     # what the rig would see: the fused estimate stayed within a few mm of the truth
     assert metrics["estimate_error_mm"]["fusion"]["mean"] < 2.0
+    # and its shape followed the tube: the fibre's, which feels the walls the model does not
+    shape = metrics["estimate_shape_error_mm"]
+    assert shape["fusion"]["mean"] < min(1.0, shape["model"]["mean"])
     for figure in ("navigation.png", "path_3d.png", "tip_camera_strip.png", "tip_camera.mp4"):
         assert (folder / figure).stat().st_size > 1000
     assert "| A | yes |" in (folder / "report.md").read_text() or name != "heart_targets"

@@ -87,6 +87,24 @@ def estimate_errors(samples: Sequence[Sample]) -> dict[str, dict[str, float]]:
     }
 
 
+def shape_estimate_errors(samples: Sequence[Sample]) -> dict[str, dict[str, float]]:
+    """Each estimate's shape error against the truth: the mean distance of its segment ends
+    from the plant's, per sample (the shapes the viewer draws over the tube)."""
+
+    def of(estimates: list[Estimate], truth: list[Sample]) -> dict[str, float]:
+        got = np.array([e.segment_positions for e in estimates]).reshape(-1, *shape)
+        want = np.array([s.truth.segment_positions for s in truth]).reshape(-1, *shape)
+        return _stats(np.linalg.norm(got - want, axis=2).mean(axis=1), MM)
+
+    shape = samples[0].truth.segment_positions.shape
+    with_fbg = [s for s in samples if "fbg" in s.estimate.sources]
+    return {
+        "model": of([model_of(s) for s in samples], list(samples)),
+        "fbg": of([s.estimate.sources["fbg"] for s in with_fbg], with_fbg),
+        "fusion": of([s.estimate for s in samples], list(samples)),
+    }
+
+
 def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a - b, axis=1)
 
@@ -119,6 +137,7 @@ def compute_metrics(
         routes = scenario_routes(scenario)
         extra["navigation"] = navigation_metrics(samples, health, scenario, routes)
         extra["estimate_error_mm"] = estimate_errors(kept) if kept else {}
+        extra["estimate_shape_error_mm"] = shape_estimate_errors(kept) if kept else {}
     elif kept and isinstance(scenario.control, ClosedLoop):
         extra = closed_loop_metrics(kept, scenario)
     if health.walls.representation:

@@ -74,7 +74,7 @@ def plot_tip(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
     kept = analysed(samples, scenario)
     t = np.array([s.truth.time for s in kept])
     plant = np.array([s.truth.tip_position for s in kept]) * MM
-    model = np.array([s.estimate.tip_position for s in kept]) * MM
+    model = np.array([model_of(s).tip_position for s in kept]) * MM
     _, shape = errors(kept, scenario)
     fig = Figure(figsize=(7, 8))
     axes = fig.subplots(4, 1, sharex=True)
@@ -100,7 +100,7 @@ def plot_shape(path: Path, samples: Sequence[Sample]) -> None:
         s = samples[i]
         for shape, style, who in (
             (s.truth.segment_positions, "-", "plant"),
-            (s.estimate.segment_positions, "--", "model"),
+            (model_of(s).segment_positions, "--", "model"),
         ):
             xyz = shape * MM
             ax.plot(*xyz.T, style, color=f"C{n}", label=f"{who} t={s.truth.time:.1f}s")
@@ -146,7 +146,7 @@ def write_report(
     if "tracking_error_mm" in metrics:
         lines += ["", *_closed_loop_rows(metrics, scenario.paper)]
     if "navigation" in metrics:
-        lines += ["", *report_lines(metrics)]
+        lines += ["", *report_lines(metrics), "", *_estimate_rows(metrics)]
     if "wall_contact" in metrics:
         wall = metrics["wall_contact"]
         force = wall["force_N"]
@@ -208,6 +208,22 @@ def _closed_loop_rows(metrics: dict[str, Any], paper: dict[str, float]) -> list[
         "The paper's model and FBG errors are from its open-loop calibration (IV-B-1) against "
         "vision; the twin's are against the exact truth during the closed-loop run."
     )
+    return lines
+
+
+def _estimate_rows(metrics: dict[str, Any]) -> list[str]:
+    """What the rig would have believed during a rehearsal: each estimate's tip and shape
+    (mean distance of the segment ends) against the plant's."""
+    tip, shape = metrics["estimate_error_mm"], metrics["estimate_shape_error_mm"]
+    if not tip:
+        return []
+    lines = ["| estimate vs truth, mean (std) | tip (mm) | shape (mm) |", "|---|---|---|"]
+    for label, key in (("model", "model"), ("FBG", "fbg"), ("fusion", "fusion")):
+        if key in tip and key in shape:
+            t, d = tip[key], shape[key]
+            lines.append(
+                f"| {label} | {t['mean']:.2f} ({t['std']:.2f}) | {d['mean']:.2f} ({d['std']:.2f}) |"
+            )
     return lines
 
 
