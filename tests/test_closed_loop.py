@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import subprocess
@@ -31,6 +32,33 @@ def test_fusion_beats_both_of_its_sources(all_runs: Path, path: Path) -> None:
     assert error["fusion"] < error["model"] and error["fusion"] < error["fbg"], error
     for plot in ("closed_loop.png", "tip_paths.png"):
         assert (all_runs / path.stem / plot).stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("path", CLOSED[:1], ids=[p.stem for p in CLOSED[:1]])
+def test_the_headline_errors_recompute_from_the_time_series(all_runs: Path, path: Path) -> None:
+    """timeseries.csv holds what the metrics are made of: every estimate's tip, the target,
+    and which ticks the metrics count (the settling hold is not)."""
+    metrics = json.loads((all_runs / path.stem / "metrics.json").read_text())
+    with (all_runs / path.stem / "timeseries.csv").open() as handle:
+        rows = [r for r in csv.DictReader(handle) if r["analysed"] == "1"]
+    assert len(rows) == metrics["samples"] < metrics["health"]["samples"]
+
+    def tip(who: str) -> np.ndarray:
+        return np.array([[float(r[f"{who}_tip_{a}_mm"]) for a in "xyz"] for r in rows])
+
+    def mean_gap(a: np.ndarray, b: np.ndarray) -> float:
+        gap = np.linalg.norm(a - b, axis=1)
+        return float(gap[np.isfinite(gap)].mean())
+
+    track, est = metrics["tracking_error_mm"], metrics["estimate_error_mm"]
+    assert mean_gap(tip("desired"), tip("estimate")) == pytest.approx(
+        track["desired_vs_estimate"]["mean"], abs=1e-3
+    )
+    assert mean_gap(tip("desired"), tip("plant")) == pytest.approx(
+        track["desired_vs_truth"]["mean"], abs=1e-3
+    )
+    for who in ("model", "fbg"):
+        assert mean_gap(tip(who), tip("plant")) == pytest.approx(est[who]["mean"], abs=1e-3)
 
 
 def without_mismatch(path: Path, tmp_path: Path) -> Path:

@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from twin.design import load_design, mechanics
+from twin.design.report import design_report, format_report
 
 TWIN = [sys.executable, "-m", "twin.cli"]
 
@@ -51,6 +52,21 @@ def test_cli_json_has_the_documented_keys() -> None:
     assert report["mass_g"] == pytest.approx(2.097, abs=0.01)
     assert report["load_capacity_bending_N"].startswith("not computed")
     assert report["warnings"] == []
+
+
+@pytest.mark.parametrize("name", ["long", "short", "combined"])
+def test_the_report_sets_the_papers_figures_beside_its_own(name: str) -> None:
+    report = design_report(load_design(name))
+    assert set(report["paper"]) >= {"sigma_max_MPa", "factor_of_safety", "max_deflection_deg"}
+    for key, theirs in report["paper"].items():
+        tolerance = 1.0 if key == "max_deflection_deg" else 0.01 * theirs  # degrees; 1 %
+        assert report[key] == pytest.approx(theirs, abs=tolerance), key
+    assert f"(paper {report['paper']['factor_of_safety']:g})" in format_report(report)
+
+
+def test_an_edited_copy_under_the_papers_name_is_not_set_beside_the_paper(tmp_path) -> None:
+    edited = _edited(tmp_path, "flexure.width_um", "80")
+    assert design_report(load_design(edited))["paper"] == {}
 
 
 BAD_DESIGNS = [

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ import trimesh
 
 from twin.errors import TwinError
 from twin.field.coils import workspace_contains
-from twin.phantoms import builtin, checks
+from twin.phantoms import builtin, checks, library
 from twin.phantoms.library import geometry_hash, load_phantom
 from twin.phantoms.part import placed
 
@@ -101,6 +103,25 @@ def test_heart_targets_inside_the_ventricle() -> None:
         assert not g.mesh.contains(target[None])[0]
     valve = p.radius[np.argmin(np.abs(p.centreline[:, 0] - (x_base - 0.75 * mm)))]
     assert valve == pytest.approx(4.51 * mm, abs=0.05 * mm)  # the valve opening
+    # off the axis in both of the tube's bending planes, so that a rehearsal steers in 3D
+    off_axis = np.array([p.targets["B"][1:], p.targets["C"][1:]])
+    assert abs(np.linalg.det(off_axis)) > (5 * mm) ** 2
+
+
+def test_the_phantom_tool_replaces_a_shipped_folder_a_fresh_clone_has_no_record_of(
+    tmp_path: Path,
+) -> None:
+    """The ledger of what twin wrote is not committed: tools/generate_phantoms.py must
+    still regenerate the shipped folders, and leave the same files."""
+    folder = tmp_path / "heart"
+    shutil.copytree(library.PHANTOMS / "heart", folder)
+    (folder / "stale.txt").write_text("from an older generator")
+    builtin.write_builtin("heart", folder)
+    assert sorted(f.name for f in folder.iterdir()) == sorted(
+        f.name for f in (library.PHANTOMS / "heart").iterdir()
+    )
+    shipped = (library.PHANTOMS / "heart" / "phantom.toml").read_text()
+    assert (folder / "phantom.toml").read_text() == shipped
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -47,10 +47,10 @@ def write_bytes(path: Path, data: bytes, overwrite: bool = False) -> None:
 
 
 @contextlib.contextmanager
-def directory(path: Path) -> Iterator[Path]:
+def directory(path: Path, overwrite: bool = False) -> Iterator[Path]:
     """Yield a temporary sibling directory that replaces `path` only if the block succeeds."""
     path = Path(path)
-    check_replaceable(path, "folder", overwrite=False)
+    check_replaceable(path, "folder", overwrite)
     check_writable(path.parent)
     with _os_errors(path):
         tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))

@@ -6,9 +6,21 @@ import math
 from typing import Any
 
 from twin.design.mechanics import FOS_WARNING, mechanics
-from twin.design.tube import Design
+from twin.design.tube import Design, load_design
 
 NOT_COMPUTED = "not computed: the paper takes it from earlier work [21] without a formula"
+# What the paper gives for its designs: Table I and Section II-B (one flexure geometry for
+# both tubes; 2·M_i^max = 5.8e-5 N·m over a flexure pair), the reach from its conclusion.
+_FLEXURE_FIGURES = {
+    "sigma_max_MPa": 48.3,
+    "factor_of_safety": 7.13,
+    "buckling_load_N": 15.52,
+    "M_i_max_Nm": 2.9e-5,
+}
+PAPER = {
+    name: {**_FLEXURE_FIGURES, "max_deflection_deg": reach}
+    for name, reach in (("long", 40.0), ("short", 17.0), ("combined", 57.0))
+}
 
 
 def design_report(d: Design) -> dict[str, Any]:
@@ -17,7 +29,7 @@ def design_report(d: Design) -> dict[str, Any]:
     if m.factor_of_safety < FOS_WARNING:
         warnings.append(
             f"factor of safety {m.factor_of_safety:.2f} is below {FOS_WARNING}: the flexures "
-            "may yield at their motion limit — widen the flexure length or narrow the cut"
+            "may yield at their motion limit — lengthen the flexures or narrow the cut"
         )
     return {
         "design": d.name,
@@ -39,6 +51,7 @@ def design_report(d: Design) -> dict[str, Any]:
         "mass_g": (m.tube_mass + m.magnets_mass) * 1e3,
         "tube_mass_g": m.tube_mass * 1e3,
         "magnets_mass_g": m.magnets_mass * 1e3,
+        "magnet_count": d.magnets.count,
         "load_capacity_bending_N": NOT_COMPUTED,
         "load_capacity_extension_N": NOT_COMPUTED,
         "assumptions": [
@@ -47,25 +60,43 @@ def design_report(d: Design) -> dict[str, Any]:
             "max deflection: both series bend together, √2·N·θ_i^max",
             "P_cr (Eq. 5) counts both plates of a flexure pair (2I), as Table I does",
             "mass: each cut removes a w_c-wide slot of the wall except the two flexure plates",
+            f"torsion (Eq. 6): G = E / (2(1 + ν)) with the design's ν = {d.nu:g}; the paper "
+            "gives no ν",
         ],
+        "paper": _paper_figures(d),
         "warnings": warnings,
     }
 
 
+def _paper_figures(d: Design) -> dict[str, float]:
+    """The paper's figures, for a shipped design of the paper left as it is: a copy edited
+    under the same name is another design."""
+    if d.name not in PAPER or d != load_design(d.name):
+        return {}
+    return PAPER[d.name]
+
+
 def format_report(report: dict[str, Any]) -> str:
-    k = report["stiffness_Nm_per_rad"]
+    k, paper = report["stiffness_Nm_per_rad"], report["paper"]
+
+    def beside(key: str) -> str:
+        return f"   (paper {paper[key]:g})" if key in paper else ""
+
     lines = [
         f"design {report['design']}: L = {report['length_mm']:g} mm, N = {report['segments']}",
         f"  stiffness (Eq. 6)      primary {k['primary']:.4g}  auxiliary {k['auxiliary']:.4g}"
         f"  torsion {k['torsion']:.4g} N·m/rad",
         f"  θ_i^max (Fig. 1d)      {report['theta_i_max_deg']:.4f}°",
         f"  θ^max one series (1)   {report['theta_max_one_series_deg']:.2f}°",
-        f"  max deflection         {report['max_deflection_deg']:.2f}°",
-        f"  M_i^max (Eq. 2)        {report['M_i_max_Nm']:.4g} N·m",
-        f"  σ_max (Eq. 3)          {report['sigma_max_MPa']:.2f} MPa",
-        f"  factor of safety (4)   {report['factor_of_safety']:.2f}",
-        f"  buckling load (Eq. 5)  {report['buckling_load_N']:.2f} N",
-        f"  mass                   {report['mass_g']:.3f} g (tube {report['tube_mass_g']:.3f} g)",
+        f"  max deflection         {report['max_deflection_deg']:.2f}°"
+        + beside("max_deflection_deg"),
+        f"  M_i^max (Eq. 2)        {report['M_i_max_Nm']:.4g} N·m" + beside("M_i_max_Nm"),
+        f"  σ_max (Eq. 3)          {report['sigma_max_MPa']:.2f} MPa" + beside("sigma_max_MPa"),
+        f"  factor of safety (4)   {report['factor_of_safety']:.2f}" + beside("factor_of_safety"),
+        f"  buckling load (Eq. 5)  {report['buckling_load_N']:.2f} N" + beside("buckling_load_N"),
+        f"  mass                   {report['mass_g']:.3f} g (tube {report['tube_mass_g']:.3f} g "
+        f"+ {report['magnet_count']} magnets {report['magnets_mass_g']:.3f} g; a scenario "
+        "sets its own count)",
         f"  F_bend, F_ext          {NOT_COMPUTED}",
         "  assumptions:",
         *(f"    - {a}" for a in report["assumptions"]),

@@ -335,14 +335,15 @@ def heart(reach: Reach | None = None) -> Generated:
     centreline = np.column_stack([xs, np.zeros((len(xs), 2))])
     radius = _profile_radius(profile, xs)
 
-    # Targets: tube tips of straight + arc shapes through the valve, in three planes, kept
-    # ≥ 3 mm (magnet radius + 1 mm) from the ventricle wall; A at the apex on the axis.
+    # Targets: tube tips of straight + arc shapes through the valve, kept ≥ 3 mm (magnet
+    # radius + 1 mm) from the ventricle wall: A towards the apex on the axis, B bent in the
+    # phantom's x-z plane and C in its x-y plane, so that a rehearsal steers in both.
     depth = lambda q: lumen_depth(primitives, q)  # noqa: E731
     length = x_apex - x_base
     targets = {"A": np.array([x_base + 0.7 * length, 0.0, 0.0])}
     for name, psi, bend, along in (
         ("B", math.pi / 2, reach.min_bend_radius, 0.5),
-        ("C", -math.pi / 2, reach.min_bend_radius, 0.45),
+        ("C", 0.0, reach.min_bend_radius, 0.45),
     ):
         e = np.array([0.0, math.cos(psi), math.sin(psi)])
         x = x_base + along * length
@@ -471,5 +472,6 @@ def write_builtin(name: str, folder) -> Generated:
         scaled=g.scaled,
         collider=g.collider,
         checks=checks_of(g, reach),
+        overwrite=True,  # the shipped folders: a fresh clone has no record that twin wrote them
     )
     return g

@@ -102,8 +102,10 @@ def write_phantom(
     scaled: str,
     collider: dict,
     checks: dict,
+    overwrite: bool = False,
 ) -> Path:
-    """Write the folder atomically: it appears whole or not at all."""
+    """Write the folder atomically: it appears whole or not at all; `overwrite` lets it
+    replace a folder twin did not write (a shipped one)."""
     meta: dict[str, Any] = {
         "name": name,
         "format": FORMAT,
@@ -129,7 +131,7 @@ def write_phantom(
     meta["entry"]["rotation"] = np.ravel(meta["entry"]["rotation"]).tolist()
     for p in meta["placements"].values():
         p["rotation"] = np.ravel(p["rotation"]).tolist()
-    with atomic.directory(Path(folder)) as tmp:
+    with atomic.directory(Path(folder), overwrite) as tmp:
         (tmp / "phantom.toml").write_text(tomltext.document(meta))
         scaled_mesh = mesh.copy()
         scaled_mesh.apply_scale(1 / mm)

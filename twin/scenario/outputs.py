@@ -15,11 +15,13 @@ from matplotlib.figure import Figure  # no pyplot: no global state, safe off the
 
 from twin.design import load_design
 from twin.estimator.angles import tip_angles
-from twin.loop import Sample
+from twin.loop import Estimate, Sample, Target
 from twin.model.mjcf import mount_rotation
 from twin.navigation.figures import report_lines
+from twin.plant.plant import PAST_STOP
 from twin.scenario.metrics import MM, analysed, errors, model_of
-from twin.scenario.schema import Scenario
+from twin.scenario.schema import Mismatch, Scenario
+from twin.sensors.vision import VISION, VisionShape
 
 # One colour per estimate in every figure, so the time series and the tip paths read alike.
 TRACE_COLOURS = {"desired": "k", "truth": "C0", "fusion": "C1", "model": "C2", "fbg": "C3"}
@@ -38,12 +40,22 @@ COLUMNS = [
     "saturated",
     "stage_mm",
     "wall_force_N",
+    # what the controller acted on (the fusion in closed loop, else the model's), each
+    # sensor's own tip (nan on a tick without one) and the controller's target (nan without)
+    *(f"estimate_tip_{a}_mm" for a in "xyz"),
+    *(f"fbg_tip_{a}_mm" for a in "xyz"),
+    *(f"vision_tip_{a}_mm" for a in "xyz"),
+    *(f"desired_tip_{a}_mm" for a in "xyz"),
+    "analysed",  # 1 where the metrics count the row: a trajectory's settling hold is not
 ]
+NO_POINT = np.full(3, np.nan)
 
 
 def write_timeseries(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
-    """One row per control tick; tip angles are θ_y, θ_z in the base frame (paper IV-B-3)."""
+    """One row per control tick. Positions are in PaCMag's frame; tip angles are θ_y, θ_z in
+    the base frame (paper IV-B-3), as the report's Δx, Δy, Δz are."""
     shape = errors(samples, scenario)[1] if samples else np.empty(0)
+    counted = {id(s) for s in analysed(samples, scenario)}
     rotation = mount_rotation(scenario.configuration)
     buffer = io.StringIO()
     writer = csv.writer(buffer)
@@ -64,9 +76,20 @@ def write_timeseries(path: Path, samples: Sequence[Sample], scenario: Scenario) 
                 int(s.command.saturated),
                 f"{s.truth.stage_position * MM:.6g}",
                 f"{s.truth.wall_force:.6g}",
+                *(f"{v * MM:.6g}" for v in s.estimate.tip_position),
+                *(f"{v * MM:.6g}" for v in _tip_of(s.estimate.sources.get("fbg"))),
+                *(f"{v * MM:.6g}" for v in _tip_of(s.readings.latest(VISION))),
+                *(f"{v * MM:.6g}" for v in _tip_of(s.command.target)),
+                int(id(s) in counted),
             ]
         )
     path.write_text(buffer.getvalue())
+
+
+def _tip_of(source: Estimate | VisionShape | Target | None) -> np.ndarray:
+    if source is None:
+        return NO_POINT
+    return source.position if isinstance(source, Target) else source.tip_position
 
 
 def plot_tip(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
@@ -86,7 +109,7 @@ def plot_tip(path: Path, samples: Sequence[Sample], scenario: Scenario) -> None:
     axes[3].plot(t, shape * MM, color="k")
     axes[3].set_ylabel("Δd (mm)")
     axes[3].set_xlabel("time (s)")
-    fig.suptitle(scenario.name)
+    fig.suptitle(f"{scenario.name} (PaCMag frame)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -126,8 +149,9 @@ def write_report(
         "",
         scenario.description,
         "",
-        f"{scenario.manipulator}, {scenario.fidelity}, {scenario.configuration}, "
-        f"{scenario.magnets} magnets, {scenario.duration_s:g} s; stages ran at "
+        f"{scenario.manipulator} tube, {FIDELITIES[scenario.fidelity]}, "
+        f"{scenario.configuration}, {scenario.magnets} magnets, {scenario.duration_s:g} s; "
+        "stages ran at "
         + ", ".join(f"{name} {hz:.4g} Hz" for name, hz in health["rates_hz"].items())
         + f" (control asked {scenario.rates.control_hz:g} Hz; rates are whole physics steps).",
         "",
@@ -140,9 +164,28 @@ def write_report(
     if "dx" in paper:
         lines.append(
             "| paper (Table II, model vs vision) | "
-            + " | ".join(f"{paper.get(k, float('nan')):g}" for k in ("dx", "dy", "dz", "dd"))
+            + " | ".join(_paper_cell(paper, k) for k in ("dx", "dy", "dz", "dd"))
             + " |"
         )
+        if scenario.mismatch == Mismatch():
+            lines += [
+                "",
+                "The plant has the model's own parameters here (no `[mismatch]`): the twin's "
+                "row checks MuJoCo's chain against the quasi-static model; the paper's is its "
+                "model against the rig.",
+            ]
+    lines += [
+        "",
+        f"Δx, Δy, Δz in the base frame (x along the tube at rest); {metrics['samples']} of "
+        f"{health['samples']} control ticks counted"
+        + (
+            f" (from t = {scenario.control.settle_s:g} s: the settling hold is left out)"
+            if hasattr(scenario.control, "settle_s")
+            else ""
+        )
+        + ". `timeseries.csv` has every tick, positions in PaCMag's frame, `analysed` = 1 on "
+        "the ticks counted.",
+    ]
     if "tracking_error_mm" in metrics:
         lines += ["", *_closed_loop_rows(metrics, scenario.paper)]
     if "navigation" in metrics:
@@ -155,12 +198,15 @@ def write_report(
             f"Wall contact ({wall['representation']}): force max {force['max']:.3f} N, mean "
             f"{force['mean']:.3f} N, above {wall['force_limit_N']:g} N on "
             f"{100 * force['above_limit_fraction']:.1f} % of ticks; deepest penetration "
-            f"{wall['max_penetration_mm']:.3f} mm (limit {wall['penetration_limit_mm']:g} mm).",
+            f"{wall['max_penetration_mm']:.3f} mm (limit {wall['penetration_limit_mm']:g} mm). "
+            "The walls push from a contact margin before the surfaces meet, so a force comes "
+            "with no penetration.",
         ]
     lines += [
         "",
-        f"Real-time factor {metrics['real_time_factor']:.1f}. Health: "
-        + ", ".join(f"{k} {v}" for k, v in health.items()),
+        f"Real-time factor {metrics['real_time_factor']:.1f}.",
+        "",
+        *health_lines(health),
         "",
         "Tolerances: " + ("; ".join(failures) if failures else "all met (or none declared)"),
         "",
@@ -173,12 +219,44 @@ def write_report(
             lines += ["![field and stage](navigation.png)", "", "![tip path](path_3d.png)", ""]
     if scenario.tip_camera is not None:
         lines += [
-            "Tip camera ([video](tip_camera.mp4)):",
+            "Tip camera ([video](tip_camera.mp4)); a frame is black where no wall lies in "
+            "its view (out of a lumen's open end, or outside the phantom):",
             "",
             "![tip camera](tip_camera_strip.png)",
             "",
         ]
     path.write_text("\n".join(lines))
+
+
+FIDELITIES = {
+    "spherical": "spherical fidelity (three hinges a flexure)",
+    "planar": "planar fidelity (each flexure's primary hinge alone; the tube still bends in 3D)",
+}
+
+
+def _paper_cell(paper: dict[str, float], key: str) -> str:
+    if key not in paper:
+        return "—"
+    spread = f" ({paper[key + '_std']:g})" if key + "_std" in paper else ""
+    return f"{paper[key]:g}{spread}"
+
+
+def health_lines(health: dict[str, Any]) -> list[str]:
+    """The run's health as a reader wants it: the verdict and its reasons first, then the
+    counts behind it (metrics.json holds them all)."""
+    verdict = "ok" if health["ok"] else "NOT OK: " + "; ".join(health["problems"])
+    counts = [
+        f"saturated {100 * health['saturated_fraction']:.1f} %",
+        f"unconverged model {100 * health['unconverged_fraction']:.1f} %",
+        f"diverged filter {100 * health['diverged_fraction']:.1f} %",
+        *(f"{k} dropped {100 * v:.1f} %" for k, v in health["dropout_fraction"].items()),
+        f"with a flexure on its stop {100 * health['on_stop_fraction']:.1f} %, past it "
+        f"{100 * health['past_stop_fraction']:.1f} %, landing on it "
+        f"{100 * health['stop_arrival_fraction']:.1f} % (beyond {PAST_STOP:g}× the stop for a "
+        f"single step; worst {health['worst_stop_ratio']:.3f}×)",
+        f"MuJoCo warnings {sum(health['mujoco_warnings'].values())}",
+    ]
+    return [f"Health: {verdict}.", "", "Of the control ticks: " + ", ".join(counts) + "."]
 
 
 def _closed_loop_rows(metrics: dict[str, Any], paper: dict[str, float]) -> list[str]:
@@ -206,7 +284,9 @@ def _closed_loop_rows(metrics: dict[str, Any], paper: dict[str, float]) -> list[
     lines.append("")
     lines.append(
         "The paper's model and FBG errors are from its open-loop calibration (IV-B-1) against "
-        "vision; the twin's are against the exact truth during the closed-loop run."
+        "vision; the twin's are against the exact truth during the closed-loop run. Where "
+        "the twin tracks closer than the rig, the gap is what the scenario's mismatch and "
+        "sensor noise leave out of the rig."
     )
     return lines
 
@@ -302,7 +382,9 @@ def plot_closed_loop(path: Path, samples: Sequence[Sample], scenario: Scenario) 
     )
     axes[4].plot(t, torque * 1e3, lw=1)
     axes[4].legend(["τ_y", "τ_z"], fontsize=7)
-    for ax, label in zip(axes, ["y (mm)", "z (mm)", "θ_y (°)", "θ_z (°)", "τ (mN·m)"], strict=True):
+    for ax, label in zip(
+        axes, ["y (mm)", "z (mm)", "θ_y (°)", "θ_z (°)", "true τ (mN·m)"], strict=True
+    ):
         ax.set_ylabel(label)
     axes[0].legend(fontsize=7, ncol=5, loc="upper right")
     axes[4].set_xlabel("time (s)")

@@ -5,16 +5,20 @@ from __future__ import annotations
 from twin.scenario.run import Result
 
 
-def _cell(mean: float, std: float) -> str:
-    return f"{mean:.2f} ({std:.2f})"
+def _cell(mean: float, std: float, digits: int = 2) -> str:
+    return f"{mean:.{digits}f} ({std:.{digits}f})"
 
 
 def table_two(results: list[Result]) -> str:
     lines = [
         "# The twin beside the paper: static experiments (Table II)",
         "",
-        "Twin: plant (MuJoCo) vs quasi-static model. Paper: model vs stereo vision. "
-        "Mean (std) in mm.",
+        "Twin: plant (MuJoCo) vs quasi-static model, mean (std) in mm. These scenarios give "
+        "the plant the model's own parameters (no mismatch), so the twin's columns measure how "
+        "closely MuJoCo's dynamic chain settles onto the paper's quasi-static equilibrium: a "
+        "consistency check of the twin, not a reproduction of the rig's errors. Paper: its "
+        "model vs stereo vision on the rig, where the model's errors are the rig's unknowns "
+        "(the closed-loop scenarios below carry a rig-like mismatch).",
         "",
         "| scenario | configuration | B_max (mT) | Δx twin | Δy twin | Δz twin | Δd twin "
         "| Δx paper | Δy paper | Δz paper | Δd paper | health |",
@@ -27,8 +31,8 @@ def table_two(results: list[Result]) -> str:
         b_max = getattr(r.scenario.control, "B_max_mT", float("nan"))
         lines.append(
             f"| {r.scenario.name} | {r.scenario.configuration} | {b_max:g} | "
-            + " | ".join(_cell(tip[a]["mean"], tip[a]["std"]) for a in "xyz")
-            + f" | {_cell(shape['mean'], shape['std'])} | "
+            + " | ".join(_cell(tip[a]["mean"], tip[a]["std"], 3) for a in "xyz")
+            + f" | {_cell(shape['mean'], shape['std'], 3)} | "
             + " | ".join(
                 _cell(paper[k], paper[f"{k}_std"]) if k in paper else "—"
                 for k in ("dx", "dy", "dz", "dd")
