@@ -188,6 +188,47 @@ def test_a_scenario_name_never_replaces_what_twin_did_not_write(
     assert snapshot(tmp_path) == before
 
 
+def test_a_rerun_keeps_what_the_user_added_to_or_changed_in_twins_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(OPEN)
+    args = ["run", str(path), "--out", str(tmp_path / "out"), "--no-progress"]
+    assert run_cli(args) == 0
+    folder = tmp_path / "out" / "vertical_square_15mT"
+    (folder / "notes.txt").write_text("mine")
+    before = snapshot(tmp_path)
+    refused(capsys, args, "notes.txt, which twin did not write")
+    assert snapshot(tmp_path) == before
+    (folder / "notes.txt").unlink()
+    (folder / "report.md").write_text("my edits")
+    before = snapshot(tmp_path)
+    refused(capsys, args, "report.md, changed since twin wrote it")
+    assert snapshot(tmp_path) == before
+    (folder / "report.md").unlink()
+    assert run_cli(args) == 0  # what is left is all twin's: replaced
+    assert (folder / "report.md").read_text().startswith("# vertical_square_15mT")
+
+
+def test_a_file_of_twins_the_user_put_their_own_in_place_of_is_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["field", "map", "--currents", "20,0,0", "--out", str(tmp_path / "m")]
+    assert run_cli(args) == 0
+    mine = tmp_path / "m" / "B.png"
+    mine.unlink()
+    mine.write_bytes(b"my own figure")
+    before = snapshot(tmp_path)
+    refused(capsys, args, "changed since twin wrote it")
+    assert snapshot(tmp_path) == before
+    mine.unlink()  # and a user's file beside where B.png goes: neither map is written
+    (tmp_path / "m" / "gradB.png").unlink()
+    (tmp_path / "m" / "gradB.png").write_bytes(b"mine too")
+    before = snapshot(tmp_path)
+    refused(capsys, args, "gradB.png")
+    assert snapshot(tmp_path) == before
+
+
 @pytest.mark.parametrize("kind", ["user file", "fifo", "link", "folder"])
 def test_field_fit_writes_only_where_twin_may(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str

@@ -183,7 +183,7 @@ def test_the_fit_recovers_the_hidden_mismatch(calibrated: dict) -> None:
     assert doc["condition_normalised_JtJ"] < 100  # the field set separates the three keys
     errors = doc["tip_error_mm"]
     assert errors["rms_after"] < 0.7 < 3 < errors["rms_before"]  # noise: 0.3·√3 = 0.52 mm
-    assert doc["unconverged_solves_after"] == 0
+    assert doc["unconverged_solves_after"] == 0 and doc["problems"] == []
     assert doc["fit_seconds"] < 10
 
 
@@ -312,8 +312,26 @@ def _rows(rig: dict, n: int = 10) -> list[str]:
         (lambda rows: [rows[0], *(_scale(r, 3, 6, 1e-3) for r in rows[1:])], "look like metres"),
         (lambda rows: [rows[0], *(_shift(r, 3, 20) for r in rows[1:])], "beyond its"),
         (lambda rows: [rows[0], *(_scale(r, 0, 3, 1000) for r in rows[1:])], "exceeds its"),
+        (
+            lambda rows: [
+                rows[0],
+                *(",".join(rows[1].split(",")[:3] + r.split(",")[3:]) for r in rows[1:]),
+            ],
+            "every row holds the same currents",
+        ),
     ],
-    ids=["unknown", "missing", "nan", "text", "few", "micrometres", "metres", "frame", "milliamps"],
+    ids=[
+        "unknown",
+        "missing",
+        "nan",
+        "text",
+        "few",
+        "micrometres",
+        "metres",
+        "frame",
+        "milliamps",
+        "one field",
+    ],
 )
 def test_bad_measurements_are_one_line_and_write_nothing(
     rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit, message: str
@@ -322,6 +340,42 @@ def test_bad_measurements_are_one_line_and_write_nothing(
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.startswith("error: ") and "\n" not in err
     assert message in err, err
+    assert not out.exists()
+
+
+def test_a_fit_that_explains_nothing_is_written_but_said_to_be_so(
+    rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Currents in kA under the A header: the coils barely bend the tube, the fit runs both
+    scales into their bounds and misses the tips by ~17 mm. It must not pass for a fit."""
+    rows = rig["csv"].read_text().splitlines()
+    code, out = _bad(
+        rig, "\n".join([rows[0], *(_scale(r, 0, 3, 1e-3) for r in rows[1:])]), tmp_path
+    )
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert "warning: calibration: stiffness_scale stopped at its bound" in err
+    assert "it does not explain these measurements" in err
+    problems = json.loads((out / "calibration.json").read_text())["problems"]
+    assert any(p.startswith("the fitted model still misses the tips by") for p in problems)
+
+
+def test_a_scenario_whose_model_cannot_be_rewritten_is_refused_before_the_fit(
+    rig: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    def no_fit(*args: object) -> None:
+        raise AssertionError("the fit ran")
+
+    monkeypatch.setattr("twin.calibration.run.calibrate", no_fit)
+    inline = tmp_path / "inline.toml"
+    text = rig["scenario"].read_text()
+    top = text.index("\n[")  # a top-level key, before the first table
+    inline.write_text(text[:top] + "\nmodel = { stiffness_scale = 1.1 }" + text[top:])
+    out = tmp_path / "out"
+    args = ["calibrate", str(rig["csv"]), "--scenario", str(inline), "--out", str(out)]
+    assert run_cli(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: cannot") and err.count("\n") == 1, err
     assert not out.exists()
 
 

@@ -79,10 +79,14 @@ def _rows(n: int) -> list[str]:
     return _probe_csv(n, seed=9).splitlines()
 
 
-def _in_metres(rows: list[str]) -> list[str]:
-    """The rows with their positions written in metres under the mm header."""
-    cells = [row.split(",") for row in rows[1:]]
-    return [rows[0], *(",".join([f"{float(c) * 1e-3:g}" for c in r[:3]] + r[3:]) for r in cells)]
+def _scaled(rows: list[str], columns: slice, factor: float) -> list[str]:
+    """The rows with `columns` in other units under the same header."""
+    out = [rows[0]]
+    for row in rows[1:]:
+        cells = row.split(",")
+        cells[columns] = [f"{float(c) * factor:g}" for c in cells[columns]]
+        out.append(",".join(cells))
+    return out
 
 
 @pytest.mark.parametrize(
@@ -92,10 +96,23 @@ def _in_metres(rows: list[str]) -> list[str]:
         ("\n".join([*_rows(80)[:5], "1,2,3,4,5,6,7,8,nan", *_rows(80)[5:]]), "not finite"),
         ("\n".join([*_rows(80)[:5], "100,2,3,4,5,6,7,8,9", *_rows(80)[5:]]), "outside the"),
         ("\n".join(_rows(40)), "needs 63 fitted rows"),
-        ("\n".join(_in_metres(_rows(80))), "look like metres"),
+        ("\n".join(_scaled(_rows(80), slice(0, 3), 1e-3)), "look like metres"),
         ("\n".join([*_rows(80)[:5], "1,2,3,100,5,6,7,8,9", *_rows(80)[5:]]), "100 A on pair 1"),
+        ("\n".join(_scaled(_rows(80), slice(6, 9), 1e-3)), "reads 0.001× the field"),
+        ("\n".join(_scaled(_rows(80), slice(0, 3), 0.1)), "may be cm"),
+        ("\n".join([*_rows(80), _rows(80)[3]]), "row 82 repeats row 4's"),
     ],
-    ids=["missing", "nan", "outside", "few", "metres", "beyond-the-amplifiers"],
+    ids=[
+        "missing",
+        "nan",
+        "outside",
+        "few",
+        "metres",
+        "beyond-the-amplifiers",
+        "tesla",
+        "cm",
+        "repeated",
+    ],
 )
 def test_bad_probe_files_are_one_line_and_write_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str

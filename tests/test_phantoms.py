@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from twin import atomic
 from twin.errors import TwinError
 from twin.field.coils import workspace_contains
 from twin.phantoms import builtin, checks, library
@@ -117,9 +118,11 @@ def test_the_phantom_tool_replaces_a_shipped_folder_a_fresh_clone_has_no_record_
     shutil.copytree(library.PHANTOMS / "heart", folder)
     (folder / "stale.txt").write_text("from an older generator")
     builtin.write_builtin("heart", folder)
-    assert sorted(f.name for f in folder.iterdir()) == sorted(
-        f.name for f in (library.PHANTOMS / "heart").iterdir()
-    )
+
+    def files(where: Path) -> list[str]:
+        return sorted(f.name for f in where.iterdir() if f.name != atomic.LEDGER)
+
+    assert files(folder) == files(library.PHANTOMS / "heart")
     shipped = (library.PHANTOMS / "heart" / "phantom.toml").read_text()
     assert (folder / "phantom.toml").read_text() == shipped
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from twin import atomic
 from twin.paths import SCENARIOS
 
 TWIN = [sys.executable, "-m", "twin.cli"]
@@ -55,7 +56,7 @@ def test_headline_scenario_end_to_end(tmp_path: Path) -> None:
     out = twin("run", str(HEADLINE), "--out", str(tmp_path / "out"), "--no-progress")
     assert out.returncode == 0, out.stderr
     folder = tmp_path / "out" / "vertical_square_15mT"
-    assert sorted(p.name for p in folder.iterdir()) == [
+    assert sorted(p.name for p in folder.iterdir() if p.name != atomic.LEDGER) == [
         "metrics.json",
         "report.md",
         "shape.png",

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import math
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -124,6 +125,11 @@ def test_a_bad_combination_refuses_the_sweep_in_one_line_and_writes_nothing(
             'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = [nan]\n',
             "duration_s: give a list of finite",
         ),
+        (
+            'scenario = "vertical_square_10mT.toml"\n[grid]\nmismatch.stiffness_scale = [1.0, 1.2]'
+            '\n"mismatch.stiffness_scale" = [2.0]\n',
+            "'mismatch.stiffness_scale' is given twice",
+        ),
     ],
 )
 def test_a_bad_sweep_file_is_refused_in_one_line(
@@ -164,7 +170,7 @@ def test_the_table_is_the_same_rows_as_csv_and_parquet(local_out: Path) -> None:
                 assert same(float(cell), float(value)), key
     assert {"health.ok", "health.problems", "shape_error_mm.mean", "wall_s"} <= set(rows[0])
     summary = (local_out / "summary.md").read_text()
-    assert "4 ok, 0 failed, 0 killed" in summary
+    assert "4 ok, 0 unhealthy, 0 failed, 0 killed" in summary
     assert (local_out / "sweep_mismatch.moment_scale.png").stat().st_size > 1000
 
 
@@ -183,6 +189,13 @@ def test_a_failed_or_killed_run_costs_only_itself_and_resume_reruns_only_those(
     assert not list(out.glob(".small-2.*"))  # the dead worker's half-written folder is gone
     assert "FAILED small-2 (killed)" in capsys.readouterr().err
 
+    # A run that fails where an earlier sweep's run of that name succeeded leaves no folder
+    # that would pass for its own.
+    monkeypatch.setenv(TEST_HOOK, "raise:small-0")
+    shutil.copytree(out, tmp_path / "again")
+    assert sweep(path, tmp_path / "again", "--workers", "2") == 1
+    assert not (tmp_path / "again" / "small-0").exists()
+
     # The finished runs would fail now if they ran again: resume must skip them.
     monkeypatch.setenv(TEST_HOOK, "raise:small-0,raise:small-3")
     assert sweep(path, out, "--workers", "2", "--resume") == 0
@@ -190,6 +203,51 @@ def test_a_failed_or_killed_run_costs_only_itself_and_resume_reruns_only_those(
     assert [row["status"] for row in resumed] == ["ok"] * 4
     assert resumed[0] == rows[0] and resumed[3] == rows[3]
     assert "(2 finished before)" in capsys.readouterr().out
+
+
+def test_a_run_whose_health_names_a_problem_is_unhealthy_not_ok(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A gain so high the controller asks for more field than the coils make: every tick
+    saturates. The run finished, so the sweep does not fail, but nothing calls it ok."""
+    text = """
+scenario = "closed_line_rig_6Hz.toml"
+[grid]
+control.kp_Nm_per_rad_s = [1.0]
+duration_s = [4]
+control.settle_s = [1]
+sensors.vision = ["ideal"]
+sensors.calibrate_fbg = [false]
+outputs.plots = [false]
+"""
+    path, out = write_sweep(tmp_path, text, "gain"), tmp_path / "out"
+    assert sweep(path, out) == 0
+    captured = capsys.readouterr()
+    assert "gain: 0 of 1 runs ok, 1 unhealthy" in captured.out
+    assert "warning: gain-0: saturated on" in captured.err
+    [row] = table(out)
+    assert row["status"] == "unhealthy" and str(row["reason"]).startswith("saturated on")
+    assert "## Runs whose health names a problem" in (out / "summary.md").read_text()
+    assert sweep(path, out, "--resume") == 0  # it finished: resume keeps it
+    assert "(1 finished before)" in capsys.readouterr().out
+
+
+def test_resume_runs_again_what_ran_on_a_base_scenario_since_changed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = (SCENARIOS / "vertical_square_10mT.toml").read_text()
+    (tmp_path / "base.toml").write_text(base)
+    text = 'scenario = "base.toml"\n[grid]\nduration_s = [2.5]\n"control.settle_s" = [1]\n'
+    path, out = write_sweep(tmp_path, text, "edited"), tmp_path / "out"
+    assert sweep(path, out) == 0
+    [before] = table(out)
+    (tmp_path / "base.toml").write_text(base.replace("B_max_mT = 10", "B_max_mT = 15"))
+    capsys.readouterr()
+    assert sweep(path, out, "--resume") == 0
+    assert "finished before" not in capsys.readouterr().out
+    [after] = table(out)
+    assert after["scenario_fingerprint"] != before["scenario_fingerprint"]
+    assert after["tip_error_mm.y.mean"] != before["tip_error_mm.y.mean"]
 
 
 def test_the_shipped_example_sweep_is_valid() -> None:

@@ -1,10 +1,13 @@
 """Outputs are written to a temporary path and moved into place, so nothing is half-written.
 
 The path-safety rule: a command writes only to paths that do not exist yet, or to regular
-files and folders that twin itself wrote there before (each folder twin writes into keeps a
-list of them, `.twin-written`). Anything else — a user's file or folder, a device, a link —
-is refused with one line, never replaced. Overwriting a shipped asset takes `overwrite=True`,
-which only the asset tools and explicit flags pass.
+files and folders that twin itself wrote there before and nobody has touched since. Each
+folder twin writes into keeps a list of them, `.twin-written`, with each file's size and
+modification time; a folder twin writes whole lists its own files the same way. Anything
+else — a user's file or folder, a file of twin's the user changed or put in its place, a
+file the user added to a folder of twin's, a device, a link — is refused with one line,
+never replaced. Overwriting a shipped asset takes `overwrite=True`, which only the asset
+tools and explicit flags pass.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ def directory(path: Path, overwrite: bool = False) -> Iterator[Path]:
             os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
         with _os_errors(path):
+            _write_contents(tmp)
             if path.exists():
                 shutil.rmtree(path)
             os.replace(tmp, path)
@@ -66,6 +70,20 @@ def directory(path: Path, overwrite: bool = False) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def remove(path: Path) -> None:
+    """Remove a folder twin wrote (refused, as replacing it would be, if it holds anything
+    else) and its entry in the parent's list."""
+    if not path.exists():
+        return
+    check_replaceable(path, "folder", overwrite=False)
+    with _os_errors(path):
+        shutil.rmtree(path)
+        with _locked(path.parent):
+            entries = _ledger(path.parent)
+            entries.pop(path.name, None)
+            _write_ledger(path.parent, entries)
 
 
 def discard_partial(path: Path) -> None:
@@ -90,9 +108,29 @@ def check_replaceable(path: Path, kind: str, overwrite: bool) -> None:
     is_kind = stat.S_ISREG(info.st_mode) if kind == "file" else stat.S_ISDIR(info.st_mode)
     if not is_kind:
         raise TwinError(f"{path} exists and is not a {kind} twin can replace — choose another path")
-    if not overwrite and path.name not in _ledger(path.parent):
+    if overwrite:
+        return
+    ledger = _ledger(path.parent)
+    if path.name not in ledger:
         raise TwinError(
             f"{path} exists and was not written by twin — choose another path or remove it first"
+        )
+    if kind == "file":
+        if ledger[path.name] not in ("", _signature(info)):
+            raise TwinError(
+                f"{path} was changed since twin wrote it — move it away or choose another path"
+            )
+        return
+    if not (path / LEDGER).is_file():
+        raise TwinError(
+            f"{path} was written by an older twin that kept no list of its files — remove it "
+            "first or choose another path"
+        )
+    foreign = _foreign_contents(path)
+    if foreign:
+        raise TwinError(
+            f"{path} holds {foreign} — move it out or choose another path (twin replaces only "
+            "what it wrote)"
         )
 
 
@@ -105,23 +143,68 @@ def check_writable(folder: Path) -> None:
         raise TwinError(f"output folder {folder} is not writable — choose another with --out")
 
 
-def _ledger(folder: Path) -> set[str]:
+def _signature(info: os.stat_result) -> str:
+    return f"{info.st_size}:{info.st_mtime_ns}"
+
+
+def _ledger(folder: Path) -> dict[str, str]:
+    """What twin wrote in `folder`: name -> signature (a file's; "" for a folder, or a
+    file recorded before signatures were)."""
     try:
-        return set((folder / LEDGER).read_text().split("\n")) - {""}
+        lines = (folder / LEDGER).read_text().split("\n")
     except (OSError, UnicodeDecodeError):
-        return set()
+        return {}
+    entries = {}
+    for line in filter(None, lines):
+        name, _, sig = line.partition("\t")
+        entries[name] = sig
+    return entries
+
+
+def _write_ledger(folder: Path, entries: dict[str, str]) -> None:
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f"{LEDGER}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as handle:
+        handle.write("".join(f"{name}\t{sig}\n" for name, sig in sorted(entries.items())))
+    os.replace(tmp, folder / LEDGER)
+
+
+def _files_in(folder: Path) -> dict[str, str]:
+    """Every file under `folder` but its list, by path relative to it, with its signature."""
+    found = {}
+    for root, _, files in os.walk(folder):
+        for name in files:
+            file = Path(root) / name
+            relative = file.relative_to(folder).as_posix()
+            if relative != LEDGER:
+                found[relative] = _signature(file.lstat())
+    return found
+
+
+def _write_contents(folder: Path) -> None:
+    """List a folder twin wrote whole, so that replacing it can tell what else is in it."""
+    _write_ledger(folder, _files_in(folder))
+
+
+def _foreign_contents(folder: Path) -> str:
+    """The first file in a folder of twin's that twin did not write, or that was changed
+    since it did, said so ("" if none)."""
+    ours = _ledger(folder)
+    for relative, sig in sorted(_files_in(folder).items()):
+        if relative not in ours:
+            return f"{relative}, which twin did not write"
+        if ours[relative] != sig:
+            return f"{relative}, changed since twin wrote it"
+    return ""
 
 
 def _record(path: Path) -> None:
     with _locked(path.parent):  # a sweep's workers record their folders into one at once
-        names = _ledger(path.parent)
-        if path.name in names:
+        entries = _ledger(path.parent)
+        info = path.lstat()
+        sig = _signature(info) if stat.S_ISREG(info.st_mode) else ""
+        if entries.get(path.name) == sig and path.name in entries:
             return
-        ledger = path.parent / LEDGER
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{LEDGER}.", suffix=".tmp")
-        with os.fdopen(fd, "w") as handle:
-            handle.write("".join(f"{name}\n" for name in sorted(names | {path.name})))
-        os.replace(tmp, ledger)
+        _write_ledger(path.parent, entries | {path.name: sig})
 
 
 @contextlib.contextmanager

@@ -123,15 +123,20 @@ def sweep(
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Run a scenario many times with values varied; one row of metrics per run."""
-    from twin.sweep.results import CSV, SUMMARY
+    from twin.sweep.results import CSV, FINISHED, SUMMARY
     from twin.sweep.run import run_sweep
 
     outcome = run_sweep(sweep_file, out, backend.value, workers, address, resume, progress)
-    bad = [row for row in outcome.rows if row["status"] != "ok"]
+    bad = [row for row in outcome.rows if row["status"] not in FINISHED]
+    unhealthy = [row for row in outcome.rows if row["status"] == "unhealthy"]
+    for row in unhealthy:
+        typer.echo(f"warning: {row['run']}: {row['reason']}", err=True)
     for row in bad:
         typer.echo(f"FAILED {row['run']} ({row['status']}): {row['reason']}", err=True)
+    ok = len(outcome.rows) - len(bad) - len(unhealthy)
     typer.echo(
-        f"{outcome.plan.name}: {len(outcome.rows) - len(bad)} of {len(outcome.rows)} runs ok"
+        f"{outcome.plan.name}: {ok} of {len(outcome.rows)} runs ok"
+        + (f", {len(unhealthy)} unhealthy" if unhealthy else "")
         + (f" ({outcome.skipped} finished before)" if outcome.skipped else "")
         + f"; results {out / CSV}, summary {out / SUMMARY}"
     )
@@ -157,7 +162,7 @@ def calibrate(
     Default: the stiffness and moment scales, the base tilt; optional: magnet offset, twist."""
     import math
 
-    from twin.calibration.fit import key_value
+    from twin.calibration.fit import fit_problems, key_value
     from twin.calibration.run import run_calibration
 
     keys = tuple(key.strip() for key in fit.split(",") if key.strip())
@@ -172,6 +177,11 @@ def calibrate(
         f"({result.evaluations} model evaluations, {result.seconds:.2f} s)"
     )
     typer.echo(f"calibrated scenario: {calibrated}")
+    problems = fit_problems(result, m)
+    for problem in problems:
+        typer.echo(f"warning: calibration: {problem}", err=True)
+    if problems:
+        raise typer.Exit(1)
 
 
 @app.command()

@@ -262,6 +262,39 @@ def calibrate(setup: Setup, m: Measurements, start: ModelParameters, keys: tuple
     )
 
 
+# A fitted model that still misses the measured tips by more than the tube's diameter does
+# not explain them: the paper counts errors over 3 mm as the model's failure (IV-D).
+MAX_TIP_RMS = 3e-3
+MAX_CORRELATION = 0.99
+
+
+def fit_problems(fit: Fit, m: Measurements) -> list[str]:
+    """Why a fit that ran is not to be trusted, one phrase each; empty when it is."""
+    found = []
+    for key in fit.keys:
+        value, (low, high) = getattr(fit.parameters, KEYS[key].field), KEYS[key].bounds
+        if min(value - low, high - value) <= 1e-6 * (high - low):
+            bound = (low if value - low < high - value else high) * KEYS[key].unit
+            found.append(
+                f"{key} stopped at its bound {bound:g}: the measurements (their units, the "
+                "coils' polarity) or the scenario's configuration are likely not the rig's"
+            )
+    rms = float(np.sqrt((fit.after.tip_errors(m) ** 2).mean()))
+    if rms > MAX_TIP_RMS:
+        found.append(
+            f"the fitted model still misses the tips by {1e3 * rms:.1f} mm RMS (over "
+            f"{1e3 * MAX_TIP_RMS:g} mm, the tube's diameter): it does not explain these "
+            "measurements"
+        )
+    for i, j in zip(*np.triu_indices(len(fit.keys), 1), strict=True):
+        if abs(fit.correlation[i, j]) > MAX_CORRELATION:
+            found.append(
+                f"{fit.keys[i]} and {fit.keys[j]} are correlated {fit.correlation[i, j]:+.3f}: "
+                "the measurements barely tell them apart — vary the field more, or fit one"
+            )
+    return found
+
+
 def key_value(p: ModelParameters, key: str) -> float:
     """A parameter in its key's unit (scales; degrees; mm)."""
     return float(getattr(p, KEYS[key].field)) * KEYS[key].unit

@@ -97,6 +97,11 @@ def read_measurements(
         _check_currents(path, currents, coils)
     else:
         currents = _currents_for_fields(path, pick(FIELDS) * 1e-3, tips, coils, field_map)
+    if len(currents) > 1 and not np.ptp(currents, axis=0).any():
+        raise TwinError(
+            f"{path}: every row holds the same currents ({', '.join(f'{a:g}' for a in currents[0])}"
+            " A) — a fit needs fields that differ in magnitude and direction"
+        )
     wavelengths = None
     if has_gratings:
         shape = (len(tips), len(fibre.stations), 1 + len(fibre.core_angles))

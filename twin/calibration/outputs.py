@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from twin import atomic
-from twin.calibration.fit import KEYS, Fit, key_value
+from twin.calibration.fit import KEYS, Fit, fit_problems, key_value
 from twin.calibration.measurements import Measurements
 from twin.errors import TwinError
+from twin.scenario.model import ModelParameters
 from twin.scenario.schema import Scenario
 
 FORMAT = "twin-calibration/1"
@@ -29,8 +30,11 @@ _MODEL_TABLE = re.compile(r"^\s*\[\s*model\s*\]\s*(#.*)?$")
 _NAME = re.compile(r'^(\s*name\s*=\s*)(".*?"|\'.*?\')(\s*(#.*)?)$')
 
 
-def calibrated_scenario(text: str, scenario: Scenario, fit: Fit, source: Path) -> str:
-    """The scenario file's text with its `[model]` table replaced by the fitted one."""
+def calibrated_scenario(
+    text: str, scenario: Scenario, parameters: ModelParameters, source: Path
+) -> str:
+    """The scenario file's text with its `[model]` table replaced by `parameters` (checked
+    with the start's before the fit, so that a file it cannot rewrite costs no fit)."""
     lines = text.splitlines()
     kept, in_model, in_tables, renamed = [], False, False, False
     for line in lines:
@@ -44,7 +48,7 @@ def calibrated_scenario(text: str, scenario: Scenario, fit: Fit, source: Path) -
             line = f'{match.group(1)}"{scenario.name}_calibrated"{match.group(3)}'
             renamed = True
         kept.append(line)
-    wanted = {key: key_value(fit.parameters, key) for key in KEYS}
+    wanted = {key: key_value(parameters, key) for key in KEYS}
     kept += [
         "",
         f"[model]  # twin calibrate {source.name}: the twin's model of the rig, fitted",
@@ -109,6 +113,7 @@ def document(fit: Fit, m: Measurements, scenario_path: Path) -> dict[str, object
             else None
         ),
         "unconverged_solves_after": int((~fit.after.converged).sum()),
+        "problems": fit_problems(fit, m),
         "evaluations": fit.evaluations,
         "fit_seconds": fit.seconds,
         "status": fit.status,
@@ -138,7 +143,7 @@ def write_outputs(
 ) -> Path:
     """The folder `out`, written whole; returns the calibrated scenario's path in it."""
     scenario = Scenario.model_validate(tomllib.loads(scenario_text))
-    calibrated = calibrated_scenario(scenario_text, scenario, fit, m.source)  # before writing
+    calibrated = calibrated_scenario(scenario_text, scenario, fit.parameters, m.source)
     with atomic.directory(out) as tmp:
         doc = json.dumps(document(fit, m, scenario_path), indent=2, allow_nan=False)
         (tmp / "calibration.json").write_text(doc + "\n")

@@ -7,7 +7,7 @@ from pathlib import Path
 from twin import atomic
 from twin.calibration.fit import Fit, Setup, calibrate, check_keys
 from twin.calibration.measurements import Measurements, read_measurements
-from twin.calibration.outputs import write_outputs
+from twin.calibration.outputs import calibrated_scenario, write_outputs
 from twin.datafile import read_bytes
 from twin.design import load_design
 from twin.errors import TwinError
@@ -38,6 +38,7 @@ def run_calibration(
     chain = model_chain(design, scenario.magnets, start)
     base = mount_position(chain, scenario.configuration)
     m = read_measurements(measurements, chain, Fibre.from_design(design), base, coils, field_map)
+    calibrated_scenario(text, scenario, start, scenario_path)  # a file it cannot rewrite
     setup = Setup(design, scenario.magnets, scenario.fidelity, scenario.configuration, field_map)
     fit = calibrate(setup, m, start, keys)
     calibrated = write_outputs(out, fit, m, scenario_path, text)

@@ -11,7 +11,7 @@ matplotlib.use("Agg")  # files only, no display
 import matplotlib.pyplot as plt
 import numpy as np
 
-from twin.atomic import write_bytes
+from twin.atomic import check_replaceable, write_bytes
 from twin.field.coils import CoilSystem
 from twin.field.source import FieldSource
 
@@ -24,6 +24,8 @@ def write_maps(
     model: FieldSource, coils: CoilSystem, currents: list[float], folder: Path
 ) -> list[Path]:
     """Write B.png (|B| in mT) and gradB.png (Frobenius norm of ∂B/∂p in mT/mm)."""
+    for name, _ in QUANTITIES:  # both or neither
+        check_replaceable(folder / name, "file", overwrite=False)
     planes = [_plane(model, coils, currents, 1), _plane(model, coils, currents, 2)]
     label = ", ".join(f"{i:g}" for i in currents)
     written = []

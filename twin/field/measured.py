@@ -18,6 +18,7 @@ import numpy as np
 
 from twin.datafile import check_spread, read_number_table
 from twin.errors import TwinError
+from twin.field.biot_savart import BiotSavartField
 from twin.field.calibration import MAX_DEGREE, Calibration, CalibrationPlan, fit_rows
 from twin.field.coils import CoilSystem, beyond_limits
 from twin.field.fitted import FittedField
@@ -27,6 +28,9 @@ POSITION = ("x_mm", "y_mm", "z_mm")
 CURRENTS = ("I1_A", "I2_A", "I3_A")
 FIELD = ("Bx_mT", "By_mT", "Bz_mT")
 MAX_ROWS = 200_000  # ~20 MB of CSV, a 1e8-cell least-squares problem at degree 7
+MIN_COVERAGE = 0.1  # of the workspace's diameter: a probe's positions span more in mm
+STRONG_FIELD = 1e-3  # T: readings compared with what the coils make where they make this
+MAX_FIELD_RATIO = 2.0
 
 
 @dataclass(frozen=True)
@@ -68,9 +72,54 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
             f"{path} row {row + 2}: {table[row, 3 + pair]:g} A on pair {pair + 1} exceeds its "
             f"{coils.current_limits[pair]:g} A limit — currents must be in A"
         )
-    return ProbeData(
-        Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], table[:, 6:] * 1e-3
+    fields = table[:, 6:] * 1e-3
+    _check_units(path, coils, positions, table[:, 3:6], fields)
+    _check_repeats(path, table[:, :6])
+    return ProbeData(Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], fields)
+
+
+def _check_units(
+    path: Path, coils: CoilSystem, positions: np.ndarray, currents: np.ndarray, fields: np.ndarray
+) -> None:
+    """A probe in the wrong units fits as well as one in the right ones (the fit only scales),
+    so the map would be wrong everywhere: positions must cover the workspace as mm do, and
+    the fields be what the coils make at those currents (their Biot–Savart model, to a
+    factor of 2: the map is fitted to correct it by a few percent, not by orders)."""
+    span = 2 * coils.workspace_radius
+    spread = float(np.ptp(positions, axis=0).max())
+    if spread < MIN_COVERAGE * span:
+        raise TwinError(
+            f"{path}: the probe positions span only {1e3 * spread:.3g} mm of the workspace's "
+            f"{1e3 * span:.3g} mm — positions must be in mm (these may be cm), and a map "
+            "needs readings across the workspace"
+        )
+    made = np.einsum("nij,nj->ni", BiotSavartField(coils).unit_field(positions), currents)
+    strong = np.linalg.norm(made, axis=1) > STRONG_FIELD
+    if strong.sum() < 3:
+        return  # too little field to compare against: the fit's own checks speak
+    ratio = float(
+        np.median(np.linalg.norm(fields[strong], axis=1) / np.linalg.norm(made[strong], axis=1))
     )
+    if not 1 / MAX_FIELD_RATIO < ratio < MAX_FIELD_RATIO:
+        raise TwinError(
+            f"{path}: the probe reads {ratio:.3g}× the field the coils make at these positions "
+            "and currents — fields must be in mT and currents in A"
+        )
+
+
+def _check_repeats(path: Path, rows: np.ndarray) -> None:
+    """A repeated reading would land in both the fitted and the held-out rows, scoring the
+    map on points it was fitted to."""
+    _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        original = int(first[np.argmax(counts > 1)])
+        again = next(
+            i for i in range(original + 1, len(rows)) if np.array_equal(rows[i], rows[original])
+        )
+        raise TwinError(
+            f"{path} row {again + 2} repeats row {original + 2}'s position and currents — "
+            "average repeated readings into one row"
+        )
 
 
 def _check_columns(path: Path, header: list[str]) -> None:

@@ -13,7 +13,6 @@ one it was recorded with, less its name, description and outputs.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import tomllib
@@ -30,6 +29,7 @@ from twin.errors import TwinError, validation_message
 from twin.field import beyond_limits
 from twin.loop import Command, Estimate, Sample
 from twin.model.mjcf import STAGE_STROKE
+from twin.scenario.schema import fingerprint
 
 if TYPE_CHECKING:
     from twin.scenario.schema import Scenario
@@ -37,15 +37,6 @@ if TYPE_CHECKING:
 FORMAT = "twin-rehearsal/1"
 ROW = 9
 MAX_BYTES = 512 * 2**20  # a day of 20 Hz ticks is ~150 MB
-
-
-def fingerprint(scenario: Scenario) -> str:
-    """A hash of what a scenario makes the plant do: its validated content less what only
-    names or reports it (and less the recording it may name)."""
-    content = scenario.model_dump(mode="json", exclude={"name", "description", "outputs"})
-    content["control"].pop("replay", None)
-    text = json.dumps(content, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,8 @@ workspace) is checked when the scenario is built, before anything runs.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -598,3 +600,13 @@ class Scenario(_Strict):
 
 def load_scenario(path: str | Path) -> Scenario:
     return load_data(Path(path), Scenario, "scenario")[0]
+
+
+def fingerprint(scenario: Scenario) -> str:
+    """A hash of what a scenario makes the plant do: its validated content less what only
+    names or reports it (and less the recording it may name). A recording is replayed, and a
+    sweep's run resumed, only on the scenario with this fingerprint."""
+    content = scenario.model_dump(mode="json", exclude={"name", "description", "outputs"})
+    content["control"].pop("replay", None)
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -14,6 +14,7 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import signal
 import socket
 import time
 from collections import deque
@@ -23,6 +24,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
+
+import mujoco
 
 from twin import atomic
 from twin.errors import TwinError
@@ -47,6 +50,9 @@ class Task:
 
 def execute(task: Task) -> Row:
     """One run, in a worker: its folder written by `twin run`'s machinery, its row returned."""
+    # MuJoCo's default handler prints raw lines mid-sweep and appends to a MUJOCO_LOG.TXT in
+    # the user's folder; the run's health counts its warnings, and its row says so.
+    mujoco.set_mju_user_warning(_counted_in_health)
     start = time.perf_counter()
     try:
         _test_hook(task)
@@ -55,6 +61,10 @@ def execute(task: Task) -> Row:
     except Exception as error:  # a run that fails costs only itself: its row says why
         return failed_row(task.run, "failed", _reason(error), time.perf_counter() - start)
     return ok_row(task.run, result.metrics, time.perf_counter() - start)
+
+
+def _counted_in_health(message: str) -> None:
+    pass
 
 
 def _reason(error: Exception) -> str:
@@ -94,10 +104,15 @@ class LocalPool:
 
     def run(self, tasks: list[Task], record: Record) -> None:
         waiting = deque(tasks)
-        with _one_thread_each():
-            while waiting:
-                for lost in self._until_broken(waiting, record):
-                    self._alone(lost, record)
+        try:
+            with _one_thread_each():
+                while waiting:
+                    for lost in self._until_broken(waiting, record):
+                        self._alone(lost, record)
+        except BaseException:  # interrupted: the ended workers' folders are half-written
+            for task in tasks:
+                atomic.discard_partial(task.out / task.run.name)
+            raise
 
     def _until_broken(self, waiting: deque[Task], record: Record) -> list[Task]:
         """Run tasks off `waiting` until it is empty or the pool breaks; the runs in flight
@@ -146,13 +161,24 @@ def _one_thread_each() -> Iterator[None]:
 
 @contextlib.contextmanager
 def _pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("spawn"), initializer=_deaf_to_ctrl_c
+    )
     try:
         yield pool
     except BaseException:  # Ctrl-C: runs in flight end with their workers; the table is whole
+        # The workers ignore the terminal's SIGINT (one that arrived while a worker was still
+        # importing left the pool waiting on it at exit, for as long as a run takes): they
+        # are ended here instead, and their half-written folders discarded by the caller.
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown()
+
+
+def _deaf_to_ctrl_c() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class RayTasks:

@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 from twin import atomic
 from twin.errors import TwinError
+from twin.scenario.schema import fingerprint
 from twin.sweep.spec import Plan, Run, Value, describe
 
 Row = dict[str, Value | None]
@@ -44,8 +45,19 @@ HEADLINE = [
 ]
 
 
+# A run that finished: "ok", or "unhealthy" where its health names a problem (the reason).
+FINISHED = ("ok", "unhealthy")
+
+
 def ok_row(run: Run, metrics: dict[str, Any], wall_s: float) -> Row:
-    return _lead(run, "ok", "") | flatten(metrics) | {"wall_s": wall_s}
+    health = metrics["health"]
+    status, reason = ("ok", "") if health["ok"] else ("unhealthy", "; ".join(health["problems"]))
+    return (
+        _lead(run, status, reason)
+        | {"scenario_fingerprint": fingerprint(run.scenario)}
+        | flatten(metrics)
+        | {"wall_s": wall_s}
+    )
 
 
 def failed_row(run: Run, status: str, reason: str, wall_s: float | None = None) -> Row:
@@ -111,8 +123,9 @@ def to_csv(names: list[str], rows: list[Row]) -> str:
 
 
 def finished_rows(out: Path, plan: Plan) -> dict[str, Row]:
-    """For --resume: the rows of runs that completed before with the values this plan gives
-    them, whose folders are still there. Failed and killed runs are run again."""
+    """For --resume: the rows of runs that finished before on the scenario this plan gives
+    them (its values, and the base scenario as it is now), whose folders are still there.
+    Failed and killed runs are run again."""
     path = out / PARQUET
     if not path.exists():
         return {}
@@ -127,8 +140,8 @@ def finished_rows(out: Path, plan: Plan) -> dict[str, Row]:
         row["run"]: row
         for row in rows
         if row.get("run") in runs
-        and row.get("status") == "ok"
-        and all(row.get(k) == v for k, v in runs[row["run"]].values.items())
+        and row.get("status") in FINISHED
+        and row.get("scenario_fingerprint") == fingerprint(runs[row["run"]].scenario)
         and (out / row["run"]).is_dir()
     }
 
@@ -152,7 +165,8 @@ def write_summary(out: Path, plan: Plan, rows: dict[str, Row]) -> None:
 
 
 def summary_text(plan: Plan, rows: list[Row], shown: list[str]) -> str:
-    counts = {s: sum(row["status"] == s for row in rows) for s in ("ok", "failed", "killed")}
+    statuses = ("ok", "unhealthy", "failed", "killed")
+    counts = {s: sum(row["status"] == s for row in rows) for s in statuses}
     varied = plan.varying()
     fixed = [k for k in plan.keys if k not in varied]
     lines = [
@@ -170,25 +184,35 @@ def summary_text(plan: Plan, rows: list[Row], shown: list[str]) -> str:
     for row in rows:
         cells = [row["run"], row["status"], *(row.get(k) for k in [*varied, *shown])]
         lines.append("| " + " | ".join(_show(c) for c in cells) + " |")
-    failures = [row for row in rows if row["status"] != "ok"]
-    if failures:
-        lines += ["", "## Runs that did not complete", ""]
-        lines += [f"- {row['run']} ({row['status']}): {row['reason']}" for row in failures]
+    for title, which in (
+        ("Runs whose health names a problem", ("unhealthy",)),
+        ("Runs that did not complete", ("failed", "killed")),
+    ):
+        listed = [row for row in rows if row["status"] in which]
+        if listed:
+            lines += ["", f"## {title}", ""]
+            lines += [f"- {row['run']} ({row['status']}): {row['reason']}" for row in listed]
     lines += ["", "## Metrics against each varied key", ""]
     lines += [f"![metrics against {key}]({plot_name(key)})" for key in plan.varying()]
     return "\n".join(lines) + "\n"
 
 
 def plot_against(key: str, metrics: list[str], rows: list[Row]) -> bytes:
-    """One panel per metric, its value in each completed run against the run's `key`."""
-    done = [row for row in rows if row["status"] == "ok"]
+    """One panel per metric, its value in each finished run against the run's `key`: the
+    unhealthy ones as red crosses."""
+    done = [row for row in rows if row["status"] in FINISHED]
+    colours = ["tab:red" if row["status"] == "unhealthy" else "tab:blue" for row in done]
+    markers = ["x" if row["status"] == "unhealthy" else "o" for row in done]
     cols = 3
     lines = max(1, math.ceil(len(metrics) / cols))
     fig = Figure(figsize=(4 * cols, 2.8 * lines), layout="constrained")
     axes = fig.subplots(lines, cols, squeeze=False).ravel()
     x = [_axis_value(row.get(key)) for row in done]
     for ax, metric in zip(axes, metrics, strict=False):
-        ax.scatter(x, [row.get(metric) for row in done], s=14)
+        for xi, yi, colour, marker in zip(
+            x, [row.get(metric) for row in done], colours, markers, strict=True
+        ):
+            ax.scatter(xi, yi, s=14, c=colour, marker=marker)
         ax.set_xlabel(key, fontsize=8)
         ax.set_ylabel(metric, fontsize=8)
         ax.tick_params(labelsize=7)

@@ -15,6 +15,7 @@ from tqdm import tqdm
 from twin import atomic
 from twin.sweep.backends import Backend, Task, open_backend
 from twin.sweep.results import (
+    FINISHED,
     Row,
     finished_rows,
     in_order,
@@ -66,8 +67,10 @@ def run_plan(
                 rows[str(row["run"])] = row
                 if row["status"] == "killed":  # its worker died mid-write, perhaps
                     atomic.discard_partial(out / str(row["run"]))
+                if row["status"] not in FINISHED:  # an earlier sweep's would pass for this one's
+                    atomic.remove(out / str(row["run"]))
                 write_tables(out, plan, rows)
-                bar.update(row["status"] != "ok")
+                bar.update(row["status"] not in FINISHED)
 
             runner.run(tasks, record)
     running = time.perf_counter() - began

@@ -44,11 +44,15 @@ def _dotted(table: object) -> object:
     for key, value in table.items():
         nested = _dotted(value) if isinstance(value, dict) else None
         if isinstance(nested, dict):
-            flat |= {f"{key}.{inner}": v for inner, v in nested.items()}
+            entries = {f"{key}.{inner}": v for inner, v in nested.items()}
         elif not KEY.fullmatch(key):
             raise ValueError(f"'{key}' is not a dotted scenario key (like mismatch.seed)")
         else:
-            flat[key] = value
+            entries = {key: value}
+        twice = next((k for k in entries if k in flat), None)
+        if twice is not None:  # bare and quoted spellings of one key: one would be lost
+            raise ValueError(f"'{twice}' is given twice (quoted and bare) — give it once")
+        flat |= entries
     return flat
 
 
