@@ -138,6 +138,10 @@ def test_a_bad_scenario_is_refused_in_one_line(
         (["run", "."], "not a regular file"),
         (["design", "nosuch"], "unknown design"),
         (["field", "fit", "--hold-out", "0.5", "--out", "x.json"], "--measurements"),
+        (
+            ["field", "fit", "--measurements", "p.csv", "--points", "5", "--out", "x.json"],
+            "--points shape synthetic probes",
+        ),
     ],
 )
 def test_usage_errors_are_one_line_naming_the_argument(

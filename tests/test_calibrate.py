@@ -319,6 +319,7 @@ def _rows(rig: dict, n: int = 10) -> list[str]:
             ],
             "every row holds the same currents",
         ),
+        (lambda rows: [*rows, rows[2]], "row 12 repeats row 3's values"),
     ],
     ids=[
         "unknown",
@@ -331,6 +332,7 @@ def _rows(rig: dict, n: int = 10) -> list[str]:
         "frame",
         "milliamps",
         "one field",
+        "repeated",
     ],
 )
 def test_bad_measurements_are_one_line_and_write_nothing(

@@ -63,6 +63,30 @@ def test_a_fit_to_measurements_recovers_the_shipped_accuracy(
     assert lab["max_error_percent"] < 2 * shipped["max_error_percent"]
 
 
+def test_baseline_readings_at_zero_current_do_not_inflate_the_percentages(
+    probe_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A lab also records the probe with the coils off (|B| ~ its noise): dividing its error
+    by that |B| made the held-out RMS 18.8 % for a fit as good as without them (0.22 %)."""
+    rng = np.random.default_rng(2)
+    coils = load_coils()
+    where = sample_cylinder(100, coils.workspace_radius, coils.workspace_height, rng)
+    noise = rng.normal(0, 5e-5, where.shape)
+    zero = np.hstack([1e3 * where, np.zeros((100, 3)), 1e3 * noise])
+    lines = [",".join(f"{v:.6f}" for v in row) for row in zero]
+    path = tmp_path / "with_baseline.csv"
+    path.write_text(probe_file.read_text() + "\n".join(lines) + "\n")
+    reports = []
+    for source in (probe_file, path):
+        args = ["field", "fit", "--measurements", str(source), "--out", str(tmp_path / "a.json")]
+        (tmp_path / "a.json").unlink(missing_ok=True)
+        assert run_cli([*args, "--json"]) == 0
+        reports.append(json.loads(capsys.readouterr().out))
+    clean, baseline = reports
+    assert baseline["percent_over_rows"] < baseline["held_out_rows"]
+    assert baseline["rms_error_percent"] < 1.5 * clean["rms_error_percent"]
+
+
 def test_the_held_out_rows_follow_the_seed(
     probe_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

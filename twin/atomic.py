@@ -138,7 +138,9 @@ def check_writable(folder: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:
-        raise TwinError(f"cannot create output folder {folder}: {error.strerror}") from None
+        raise TwinError(
+            f"cannot create output folder {folder}: {error.strerror} — choose another path"
+        ) from None
     if not os.access(folder, os.W_OK):
         raise TwinError(f"output folder {folder} is not writable — choose another with --out")
 
@@ -165,6 +167,7 @@ def _write_ledger(folder: Path, entries: dict[str, str]) -> None:
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f"{LEDGER}.", suffix=".tmp")
     with os.fdopen(fd, "w") as handle:
         handle.write("".join(f"{name}\t{sig}\n" for name, sig in sorted(entries.items())))
+    os.chmod(tmp, 0o666 & ~_umask())  # as the outputs it lists: others sharing --out read it
     os.replace(tmp, folder / LEDGER)
 
 

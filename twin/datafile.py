@@ -146,3 +146,18 @@ def check_spread(path: Path, points: np.ndarray, what: str) -> None:
             f"{path}: the {len(points)} {what} lie within {1e3 * spread:.3g} mm of each other "
             "— positions must be in mm (these look like metres)"
         )
+
+
+def check_repeats(path: Path, rows: np.ndarray, what: str) -> None:
+    """Refuse a row that repeats an earlier one's `what` (the columns in `rows`): a fit
+    would count it twice, and a held-out score could test it on the row it was fitted to."""
+    _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        original = int(first[np.argmax(counts > 1)])
+        again = next(
+            i for i in range(original + 1, len(rows)) if np.array_equal(rows[i], rows[original])
+        )
+        raise TwinError(
+            f"{path} row {again + 2} repeats row {original + 2}'s {what} — average repeated "
+            "readings into one row"
+        )

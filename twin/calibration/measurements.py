@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.datafile import check_spread, read_number_table
+from twin.datafile import check_repeats, check_spread, read_number_table
 from twin.errors import TwinError
 from twin.field import CoilSystem, FieldSource, beyond_limits, currents_for_field
 from twin.model.chain import Chain
@@ -90,6 +90,7 @@ def read_measurements(
     arcs = chain.segment_arcs()
     _check_reach(path, tips, chain.length, base, coils, "tip")
     check_spread(path, tips, "measured tips")
+    check_repeats(path, read.values, "values")
     for k, i in enumerate(segments):
         _check_reach(path, shapes[:, k], arcs[i], base, coils, f"segment {i + 1}'s end")
     if given == "currents":

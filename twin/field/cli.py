@@ -22,6 +22,8 @@ HOLD_OUT = 0.2  # share of measured rows held out of the fit, by default
 CoilsOption = Annotated[
     Path | None, typer.Option("--coils", help="Coil-system file (default: the shipped PaCMag).")
 ]
+# The synthetic probe's defaults (the shipped calibration's plan)
+POINTS, CURRENT_VECTORS, PROBE_NOISE_MT, POSITION_ERROR_MM = 600, 6, 0.05, 0.1
 CalibrationOption = Annotated[
     Path | None,
     typer.Option("--calibration", help="Calibration file (default: the shipped one)."),
@@ -31,14 +33,14 @@ CalibrationOption = Annotated[
 @app.command()
 def fit(
     degree: Annotated[int, typer.Option(help="Degree of the potential's expansion.")] = 7,
-    points: Annotated[int, typer.Option(help="Probe positions in the workspace.")] = 600,
-    current_vectors: Annotated[int, typer.Option(help="Current vectors (>= 3).")] = 6,
+    points: Annotated[int, typer.Option(help="Probe positions in the workspace.")] = POINTS,
+    current_vectors: Annotated[int, typer.Option(help="Current vectors (>= 3).")] = CURRENT_VECTORS,
     probe_noise_mT: Annotated[
         float, typer.Option("--probe-noise-mT", help="σ of each measured component.")
-    ] = 0.05,
+    ] = PROBE_NOISE_MT,
     position_error_mm: Annotated[
         float, typer.Option("--position-error-mm", help="σ of the probe position per axis.")
-    ] = 0.1,
+    ] = POSITION_ERROR_MM,
     seed: Annotated[int, typer.Option(help="Seed of the synthetic measurements.")] = 1,
     coils: CoilsOption = None,
     out: Annotated[Path | None, typer.Option(help="Calibration file to write.")] = None,
@@ -64,6 +66,18 @@ def fit(
     if (out is None) == (not replace_shipped):
         raise TwinError("give --out FILE, or --replace-shipped to rewrite the shipped calibration")
     if measurements is not None:
+        synthetic = {
+            "--points": points != POINTS,
+            "--current-vectors": current_vectors != CURRENT_VECTORS,
+            "--probe-noise-mT": probe_noise_mT != PROBE_NOISE_MT,
+            "--position-error-mm": position_error_mm != POSITION_ERROR_MM,
+        }
+        given = [option for option, changed in synthetic.items() if changed]
+        if given:
+            raise TwinError(
+                f"{', '.join(given)} shape synthetic probes; --measurements fits a lab's own "
+                "— drop one of them"
+            )
         check_bounds("--hold-out", hold_out, 0.01, 0.9)
         check_bounds("--seed", seed, 0, 2**32 - 1)
         path = DEFAULT_FILE if out is None else out
@@ -118,8 +132,8 @@ def fit_measurements(
         f"wrote {path}: degree {degree}, fitted to {result.fitted_rows} measured rows, "
         f"RMS residual {1e3 * result.calibration.residual_rms:.4f} mT\n"
         f"  held-out {report['held_out_rows']} rows: |B| error RMS "
-        f"{report['rms_error_percent']:.3f} %   max {report['max_error_percent']:.3f} %   "
-        f"RMS {report['rms_error_mT']:.4f} mT"
+        f"{report['rms_error_percent']:.3f} %   max {report['max_error_percent']:.3f} % (over "
+        f"the {report['percent_over_rows']} with |B| ≥ 1 mT)   RMS {report['rms_error_mT']:.4f} mT"
     )
 
 

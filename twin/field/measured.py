@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.datafile import check_spread, read_number_table
+from twin.datafile import check_repeats, check_spread, read_number_table
 from twin.errors import TwinError
 from twin.field.biot_savart import BiotSavartField
 from twin.field.calibration import MAX_DEGREE, Calibration, CalibrationPlan, fit_rows
@@ -74,7 +74,7 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
         )
     fields = table[:, 6:] * 1e-3
     _check_units(path, coils, positions, table[:, 3:6], fields)
-    _check_repeats(path, table[:, :6])
+    check_repeats(path, table[:, :6], "position and currents")
     return ProbeData(Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], fields)
 
 
@@ -104,21 +104,6 @@ def _check_units(
         raise TwinError(
             f"{path}: the probe reads {ratio:.3g}× the field the coils make at these positions "
             "and currents — fields must be in mT and currents in A"
-        )
-
-
-def _check_repeats(path: Path, rows: np.ndarray) -> None:
-    """A repeated reading would land in both the fitted and the held-out rows, scoring the
-    map on points it was fitted to."""
-    _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
-    if (counts > 1).any():
-        original = int(first[np.argmax(counts > 1)])
-        again = next(
-            i for i in range(original + 1, len(rows)) if np.array_equal(rows[i], rows[original])
-        )
-        raise TwinError(
-            f"{path} row {again + 2} repeats row {original + 2}'s position and currents — "
-            "average repeated readings into one row"
         )
 
 
@@ -176,13 +161,20 @@ def fit_measured(
 
 
 def held_out_errors(field: FittedField, data: ProbeData, rows: np.ndarray) -> dict[str, float]:
-    """As `validation.compare` scores against the truth: |ΔB| / |B| per row, in percent."""
+    """As `validation.compare` scores against the truth: |ΔB| / |B| per row, in percent, over
+    the rows whose field is at least STRONG_FIELD (a baseline reading at zero current would
+    divide the probe's noise by nothing; all rows if none is)."""
     predicted = np.einsum("nij,nj->ni", field.unit_field(data.positions[rows]), data.currents[rows])
     measured = data.fields[rows]
     error = np.linalg.norm(predicted - measured, axis=1)
-    relative = 100 * error / np.maximum(np.linalg.norm(measured, axis=1), 1e-12)
+    magnitude = np.linalg.norm(measured, axis=1)
+    strong = magnitude >= STRONG_FIELD
+    if not strong.any():
+        strong[:] = True
+    relative = 100 * error[strong] / np.maximum(magnitude[strong], 1e-12)
     return {
         "held_out_rows": len(rows),
+        "percent_over_rows": int(strong.sum()),
         "rms_error_percent": float(np.sqrt(np.mean(relative**2))),
         "max_error_percent": float(relative.max()),
         "rms_error_mT": float(1e3 * np.sqrt(np.mean(error**2))),
