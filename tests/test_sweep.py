@@ -250,6 +250,12 @@ def test_resume_runs_again_what_ran_on_a_base_scenario_since_changed(
     assert after["tip_error_mm.y.mean"] != before["tip_error_mm.y.mean"]
 
 
+def test_one_number_written_two_ways_is_not_a_varied_key(tmp_path: Path) -> None:
+    text = 'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = [5, 5.0]\n'
+    plan = load_plan(write_sweep(tmp_path, text, "same"))
+    assert len(plan.runs) == 2 and plan.varying() == []
+
+
 def test_the_shipped_example_sweep_is_valid() -> None:
     plan = load_plan(SCENARIOS / "sweeps" / "stiffness_ki.toml")
     assert len(plan.runs) == 8 and len({run.name for run in plan.runs}) == 8

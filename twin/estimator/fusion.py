@@ -166,6 +166,7 @@ class FusionEstimator:
         self.model = model
         self.reconstruction = reconstruction
         self.segment_arcs = segment_arcs
+        self._arc_share = (segment_arcs / segment_arcs[-1])[:, None]  # 0 at the base, 1 at the tip
         self.base_rotation = base_rotation
         self.position = DisturbanceObserver(3, position_noise, dt)
         self.angles = DisturbanceObserver(2, angle_noise, dt)
@@ -209,8 +210,7 @@ class FusionEstimator:
         the base, which does not move. Moving the model's whole shape by the tip's correction
         instead put the segments 12.3 mm (mean) from the plant's in `artery_horizontal` (0.37
         mm this way) and 1.49 mm in free space (0.84 mm, `closed_line_rig_100Hz`)."""
-        share = self.segment_arcs / self.segment_arcs[-1]
-        return source.segment_positions + share[:, None] * (tip - source.tip_position)
+        return source.segment_positions + self._arc_share * (tip - source.tip_position)
 
     def _weights(self) -> np.ndarray:
         """(S, M) interpolation from the reconstruction's grid to the segment ends: what

@@ -163,8 +163,9 @@ class Plan:
     runs: list[Run]
 
     def varying(self) -> list[str]:
-        """The keys that take more than one value (a one-value grid only sets a key)."""
-        return [k for k in self.keys if len({repr(run.values[k]) for run in self.runs}) > 1]
+        """The keys that take more than one value (a one-value grid only sets a key; 1 and
+        1.0 are one value: a key's list has one type, the scenario's)."""
+        return [k for k in self.keys if len({run.values[k] for run in self.runs}) > 1]
 
 
 def load_plan(path: Path) -> Plan:
