@@ -60,3 +60,15 @@ def test_bad_input_is_one_line_on_stderr_and_exit_status_2(
     assert len(lines) == 1 and lines[0].startswith("error: ")
     assert message in lines[0]
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(("points", "warned"), [(21, True), (60, False)])
+def test_a_fit_that_all_but_interpolates_says_its_residual_means_little(
+    tmp_path: Path, points: int, warned: bool
+) -> None:
+    """21 points give the 63 field components a pair that degree 7 has coefficients: the
+    residual reads 0.0000 mT for a map 14 % off on fresh points."""
+    out = tmp_path / "fit.json"
+    result = run("fit", "--points", str(points), "--current-vectors", "3", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert ("residual says little" in result.stderr) is warned

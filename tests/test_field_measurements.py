@@ -125,6 +125,10 @@ def _scaled(rows: list[str], columns: slice, factor: float) -> list[str]:
         ("\n".join(_scaled(_rows(80), slice(6, 9), 1e-3)), "reads 0.001× the field"),
         ("\n".join(_scaled(_rows(80), slice(0, 3), 0.1)), "may be cm"),
         ("\n".join([*_rows(80), _rows(80)[3]]), "row 82 repeats row 4's"),
+        (
+            "\n".join([_rows(80)[0], "# run 3", "", *_rows(80)[1:5], "1,2,3,4,5,6,7,8,nan"]),
+            "row 8, column Bz_mT",  # the file's line: its comment and blank line count
+        ),
     ],
     ids=[
         "missing",
@@ -136,6 +140,7 @@ def _scaled(rows: list[str], columns: slice, factor: float) -> list[str]:
         "tesla",
         "cm",
         "repeated",
+        "commented",
     ],
 )
 def test_bad_probe_files_are_one_line_and_write_nothing(

@@ -4,7 +4,6 @@ file can be bad becomes one TwinError line naming the file and what to fix."""
 from __future__ import annotations
 
 import csv
-import io
 import math
 import sys
 import tomllib
@@ -74,6 +73,8 @@ class NumberTable:
     data: bytes  # the file's bytes (for hashing)
     header: list[str]  # column names, stripped
     values: np.ndarray  # (rows, columns)
+    # Each row's line in the file, which messages name it by (comments and blank lines count)
+    lines: tuple[int, ...]
 
     def columns(self, names: tuple[str, ...]) -> np.ndarray:
         return self.values[:, [self.header.index(name) for name in names]]
@@ -86,25 +87,30 @@ def read_number_table(
     lines starting with '#' skipped), and what `columns` makes of its header (it refuses a
     header it cannot use — first, as a wrong header also makes every row the wrong length).
     A file without rows, a row of the wrong length or a cell that is not a finite number is
-    refused in one line naming the row and column."""
+    refused in one line naming the row and column; a row is named by its line in the file."""
     data = read_bytes(path, "measurements", max_bytes=max_bytes)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as error:
         raise TwinError(f"measurements file {path} is not UTF-8 text: {error.reason}") from None
-    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
-    if not lines:
+    numbered = [
+        (number, line)
+        for number, line in enumerate(text.splitlines(), start=1)
+        if line.strip() and not line.startswith("#")
+    ]
+    if not numbered:
         raise TwinError(f"{path} is empty — give a header row and one row per {row}")
-    reader = csv.reader(io.StringIO("\n".join(lines)))
+    reader = csv.reader(line for _, line in numbered)
     header = [name.strip() for name in next(reader)]
     named = columns(header)
     rows = list(reader)
+    lines = tuple(number for number, _ in numbered[1:])
     if not rows:
         raise TwinError(f"{path} has a header but no rows — add one row per {row}")
     if len(rows) > max_rows:
         raise TwinError(f"{path} has {len(rows)} rows, more than {max_rows} — thin them out")
     values = np.empty((len(rows), len(header)))
-    for r, cells in enumerate(rows, start=2):
+    for k, (r, cells) in enumerate(zip(lines, rows, strict=True)):
         if len(cells) != len(header):
             raise TwinError(
                 f"{path} row {r} has {len(cells)} values for {len(header)} columns — "
@@ -122,8 +128,8 @@ def read_number_table(
                     f"{path} row {r}, column {header[c]}: {cell.strip()} is not finite — "
                     "drop the row or measure it again"
                 )
-            values[r - 2, c] = value
-    return NumberTable(data, header, values), named
+            values[k, c] = value
+    return NumberTable(data, header, values, lines), named
 
 
 # m: positions a data file gives in mm that all lie this close together were written in
@@ -148,7 +154,7 @@ def check_spread(path: Path, points: np.ndarray, what: str) -> None:
         )
 
 
-def check_repeats(path: Path, rows: np.ndarray, what: str) -> None:
+def check_repeats(path: Path, rows: np.ndarray, lines: tuple[int, ...], what: str) -> None:
     """Refuse a row that repeats an earlier one's `what` (the columns in `rows`): a fit
     would count it twice, and a held-out score could test it on the row it was fitted to."""
     _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
@@ -158,6 +164,6 @@ def check_repeats(path: Path, rows: np.ndarray, what: str) -> None:
             i for i in range(original + 1, len(rows)) if np.array_equal(rows[i], rows[original])
         )
         raise TwinError(
-            f"{path} row {again + 2} repeats row {original + 2}'s {what} — average repeated "
+            f"{path} row {lines[again]} repeats row {lines[original]}'s {what} — average repeated "
             "readings into one row"
         )

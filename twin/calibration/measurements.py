@@ -57,6 +57,7 @@ class Measurements:
     segments: np.ndarray  # (k,) 0-based indices of the segments with measured end points
     shapes: np.ndarray  # (n, k, 3) m
     wavelengths: np.ndarray | None  # (n, K, C) m, the fibre's gratings, if the file has them
+    lines: tuple[int, ...]  # each row's line in the file
 
     @property
     def rows(self) -> int:
@@ -88,16 +89,17 @@ def read_measurements(
     for k, i in enumerate(segments):
         shapes[:, k] = pick(tuple(f"seg{i + 1}_{a}_mm" for a in "xyz")) * 1e-3
     arcs = chain.segment_arcs()
-    _check_reach(path, tips, chain.length, base, coils, "tip")
+    lines = read.lines
+    _check_reach(path, lines, tips, chain.length, base, coils, "tip")
     check_spread(path, tips, "measured tips")
-    check_repeats(path, read.values, "values")
+    check_repeats(path, read.values, lines, "values")
     for k, i in enumerate(segments):
-        _check_reach(path, shapes[:, k], arcs[i], base, coils, f"segment {i + 1}'s end")
+        _check_reach(path, lines, shapes[:, k], arcs[i], base, coils, f"segment {i + 1}'s end")
     if given == "currents":
         currents = pick(CURRENTS)
-        _check_currents(path, currents, coils)
+        _check_currents(path, lines, currents, coils)
     else:
-        currents = _currents_for_fields(path, pick(FIELDS) * 1e-3, tips, coils, field_map)
+        currents = _currents_for_fields(path, lines, pick(FIELDS) * 1e-3, tips, coils, field_map)
     if len(currents) > 1 and not np.ptp(currents, axis=0).any():
         raise TwinError(
             f"{path}: every row holds the same currents ({', '.join(f'{a:g}' for a in currents[0])}"
@@ -107,7 +109,7 @@ def read_measurements(
     if has_gratings:
         shape = (len(tips), len(fibre.stations), 1 + len(fibre.core_angles))
         wavelengths = 1e-9 * pick(grating_columns(fibre)).reshape(shape)
-        _check_bands(path, wavelengths, fibre)
+        _check_bands(path, lines, wavelengths, fibre)
     return Measurements(
         Path(path),
         hashlib.sha256(data).hexdigest(),
@@ -117,6 +119,7 @@ def read_measurements(
         segments,
         shapes,
         wavelengths,
+        lines,
     )
 
 
@@ -189,14 +192,20 @@ def _columns(
 
 
 def _check_reach(
-    path: Path, points: np.ndarray, arc: float, base: np.ndarray, coils: CoilSystem, what: str
+    path: Path,
+    lines: tuple[int, ...],
+    points: np.ndarray,
+    arc: float,
+    base: np.ndarray,
+    coils: CoilSystem,
+    what: str,
 ) -> None:
     # The tip works inside the workspace; the tube's base half may lie outside it.
     outside = ~coils.contains(points) if what == "tip" else np.zeros(len(points), bool)
     if outside.any():
         row = int(np.argmax(outside))
         raise TwinError(
-            f"{path} row {row + 2}: the {what} at {_mm(points[row])} mm is outside the "
+            f"{path} row {lines[row]}: the {what} at {_mm(points[row])} mm is outside the "
             f"{coils.name} workspace — positions must be in mm in {coils.name}'s frame"
         )
     distance = np.linalg.norm(points - base, axis=1)
@@ -204,13 +213,13 @@ def _check_reach(
     if (distance > reach).any():
         row = int(np.argmax(distance > reach))
         raise TwinError(
-            f"{path} row {row + 2}: the {what} at {_mm(points[row])} mm is "
+            f"{path} row {lines[row]}: the {what} at {_mm(points[row])} mm is "
             f"{1e3 * distance[row]:.1f} mm from the tube's base at {_mm(base)} mm, beyond its "
             f"{1e3 * arc:.1f} mm of tube — check the units (mm) and the frame (PaCMag's)"
         )
 
 
-def _check_bands(path: Path, wavelengths: np.ndarray, fibre: Fibre) -> None:
+def _check_bands(path: Path, lines: tuple[int, ...], wavelengths: np.ndarray, fibre: Fibre) -> None:
     """Each station's gratings reflect in its own band (WDM): a wavelength outside it is in
     another unit or belongs to another station."""
     centres = np.asarray(fibre.bragg_wavelengths)[None, :, None]
@@ -219,25 +228,28 @@ def _check_bands(path: Path, wavelengths: np.ndarray, fibre: Fibre) -> None:
         row, station, core = (int(i) for i in np.argwhere(outside)[0])
         low, high = (1e9 * (centres[0, station, 0] + s * BRAGG_SPACING / 2) for s in (-1, 1))
         raise TwinError(
-            f"{path} row {row + 2}: fbg{station + 1}_core{core}_nm = "
+            f"{path} row {lines[row]}: fbg{station + 1}_core{core}_nm = "
             f"{1e9 * wavelengths[row, station, core]:g} is outside station {station + 1}'s band "
             f"({low:g}–{high:g} nm) — wavelengths must be in nm, stations numbered from the base"
         )
 
 
-def _check_currents(path: Path, currents: np.ndarray, coils: CoilSystem) -> None:
+def _check_currents(
+    path: Path, lines: tuple[int, ...], currents: np.ndarray, coils: CoilSystem
+) -> None:
     limits = coils.current_limits
     beyond = beyond_limits(currents, limits)
     if beyond is not None:
         row, pair = beyond
         raise TwinError(
-            f"{path} row {row + 2}: {currents[row, pair]:g} A on pair {pair + 1} exceeds its "
+            f"{path} row {lines[row]}: {currents[row, pair]:g} A on pair {pair + 1} exceeds its "
             f"{limits[pair]:g} A limit — currents must be in A"
         )
 
 
 def _currents_for_fields(
     path: Path,
+    lines: tuple[int, ...],
     fields: np.ndarray,
     tips: np.ndarray,
     coils: CoilSystem,
@@ -249,7 +261,7 @@ def _currents_for_fields(
         result = currents_for_field(field_map, B, tip, coils.current_limits)
         if result.saturated:
             raise TwinError(
-                f"{path} row {row + 2}: |B| = {1e3 * np.linalg.norm(B):.1f} mT at the tip "
+                f"{path} row {lines[row]}: |B| = {1e3 * np.linalg.norm(B):.1f} mT at the tip "
                 f"needs {1 / result.scale:.2g}× the coils' current limits — fields must be in mT"
             )
         currents[row] = result.currents

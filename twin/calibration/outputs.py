@@ -134,7 +134,9 @@ def residual_rows(fit: Fit, m: Measurements) -> str:
     lines = [",".join(header)]
     for i in range(m.rows):
         cells = [values[i] for pair in columns.values() for values in pair]
-        lines.append(f"{i + 2}," + ",".join("" if np.isnan(v) else f"{1e3 * v:.4f}" for v in cells))
+        lines.append(
+            f"{m.lines[i]}," + ",".join("" if np.isnan(v) else f"{1e3 * v:.4f}" for v in cells)
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -159,7 +161,7 @@ def _plots(folder: Path, fit: Fit, m: Measurements) -> None:
     matplotlib.use("Agg")  # files only, no display
     import matplotlib.pyplot as plt
 
-    rows = np.arange(2, m.rows + 2)
+    rows = np.array(m.lines)
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.bar(rows - 0.2, 1e3 * fit.before.tip_errors(m), 0.4, label="before")
     ax.bar(rows + 0.2, 1e3 * fit.after.tip_errors(m), 0.4, label="after")

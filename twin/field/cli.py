@@ -62,6 +62,7 @@ def fit(
     """(Re)build the calibration: probe measurements (synthetic, or a lab's), then a fit."""
     from twin.field.calibration import DEFAULT_FILE, CalibrationPlan, calibrate, save_calibration
     from twin.field.coils import load_coils
+    from twin.field.harmonic import basis_size
 
     if (out is None) == (not replace_shipped):
         raise TwinError("give --out FILE, or --replace-shipped to rewrite the shipped calibration")
@@ -105,6 +106,14 @@ def fit(
         f"wrote {path}: degree {degree}, {points} points × {current_vectors} current vectors, "
         f"RMS residual {1e3 * calibration.residual_rms:.4f} mT"
     )
+    if 3 * points < 2 * basis_size(degree):  # each pair's field: 3 components a point
+        typer.echo(
+            f"warning: {3 * points} field components a pair for {basis_size(degree)} "
+            "coefficients: "
+            "the fit all but interpolates, so its residual says little — run `twin field "
+            "validate` on it, or fit more points",
+            err=True,
+        )
 
 
 def fit_measurements(

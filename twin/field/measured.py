@@ -61,7 +61,7 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
         bad = int(np.argmax(outside))
         x, y, z = table[bad, :3]
         raise TwinError(
-            f"{path} row {bad + 2}: the probe at ({x:g}, {y:g}, {z:g}) mm is outside the "
+            f"{path} row {read.lines[bad]}: the probe at ({x:g}, {y:g}, {z:g}) mm is outside the "
             f"{coils.name} workspace — positions must be in mm in its frame, inside it"
         )
     check_spread(path, positions, "probe positions")
@@ -69,12 +69,12 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
     if beyond is not None:
         row, pair = beyond
         raise TwinError(
-            f"{path} row {row + 2}: {table[row, 3 + pair]:g} A on pair {pair + 1} exceeds its "
-            f"{coils.current_limits[pair]:g} A limit — currents must be in A"
+            f"{path} row {read.lines[row]}: {table[row, 3 + pair]:g} A on pair {pair + 1} "
+            f"exceeds its {coils.current_limits[pair]:g} A limit — currents must be in A"
         )
     fields = table[:, 6:] * 1e-3
     _check_units(path, coils, positions, table[:, 3:6], fields)
-    check_repeats(path, table[:, :6], "position and currents")
+    check_repeats(path, table[:, :6], read.lines, "position and currents")
     return ProbeData(Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], fields)
 
 

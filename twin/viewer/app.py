@@ -639,13 +639,13 @@ def serve(start: Start, host: str, port: int) -> None:
     session = start.session()
     viewer = Viewer(session, scenarios, host=host, port=port, running=opens_playing(session))
     try:  # from the moment it serves: a Ctrl-C after the URL is printed ends it cleanly
-        typer.echo(f"twin view: open {viewer.url}")
-        if not is_loopback(host):
+        if not is_loopback(host):  # before the URL: whoever acts on the URL has seen it
             typer.echo(
                 f"warning: bound to {host}: anyone who can reach port "
                 f"{viewer.server.get_port()} can steer the simulation",
                 err=True,
             )
+        typer.echo(f"twin view: open {viewer.url}")
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
