@@ -108,6 +108,8 @@ class LocalPool:
             with _one_thread_each():
                 while waiting:
                     for lost in self._until_broken(waiting, record):
+                        # its worker was ended with the pool, perhaps in the middle of writing
+                        atomic.discard_partial(lost.out / lost.run.name)
                         self._alone(lost, record)
         except BaseException:  # interrupted: the ended workers' folders are half-written
             for task in tasks:
