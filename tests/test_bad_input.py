@@ -81,6 +81,17 @@ SCENARIO_CASES = [
     ("outside workspace", edit(OPEN, "amplitude_mm = 10", "amplitude_mm = 60"), "amplitude_mm"),
     ("fast control", edit(OPEN, "control_hz = 10", "control_hz = 1000"), "control_hz"),
     ("unknown key", edit(OPEN, "magnets = 2", "magnets = 2\nmagnetz = 3"), "'magnetz'"),
+    # as the file spells it: not 'control.trajectory.nope' (pydantic's tag in the location)
+    (
+        "unknown control key",
+        edit(OPEN, 'shape = "square"', 'shape = "square"\nnope = 1'),
+        "unknown key 'control.nope'",
+    ),
+    (
+        "unknown closed key",
+        edit(CLOSED, "settle_s = 5", "settle_s = 5\nnope = 1"),
+        "unknown key 'control.nope'",
+    ),
     ("bool calibrate", edit(CLOSED, "[sensors]", '[sensors]\ncalibrate_fbg = "no"'), "calibr"),
     ("nan twist", edit(CLOSED, "fbg_twist_deg = 15", "fbg_twist_deg = nan"), "fbg_twist_deg"),
     ("inf twist rate", edit(CLOSED, "= 0.3", "= inf"), "fbg_twist_rate"),

@@ -38,7 +38,7 @@ def load_data(path: Path, schema: type[Schema], what: str) -> tuple[Schema, byte
     try:
         return schema.model_validate(raw), data
     except ValidationError as error:
-        raise TwinError(validation_message(error, path)) from None
+        raise TwinError(validation_message(error, path, schema)) from None
 
 
 def read_bytes(path: Path, what: str, max_bytes: int = MAX_BYTES) -> bytes:

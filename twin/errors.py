@@ -3,18 +3,23 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TypeGuard, get_args
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 
 class TwinError(Exception):
     """Bad input: the message names what is wrong and how to fix it, on one line."""
 
 
-def validation_message(error: ValidationError, source: str | Path) -> str:
-    """One line naming the first offending field of a pydantic validation failure."""
+def validation_message(
+    error: ValidationError, source: str | Path, schema: type[BaseModel] | None = None
+) -> str:
+    """One line naming the first offending field of a pydantic validation failure, as the
+    file spells it (with `schema`, a tagged union's tag is left out of the key)."""
     first = error.errors()[0]
-    field = ".".join(str(part) for part in first["loc"]) or "(top level)"
+    loc = first["loc"] if schema is None else _as_written(first["loc"], schema)
+    field = ".".join(str(part) for part in loc) or "(top level)"
     kind = first["type"]
     if kind == "extra_forbidden":
         return f"{source}: unknown key '{field}' — remove it or check its spelling"
@@ -26,6 +31,38 @@ def validation_message(error: ValidationError, source: str | Path) -> str:
         return f"{source}: {where}{message.removeprefix('Value error, ')}"
     given = _shorten(repr(first.get("input")))
     return f"{source}: '{field}' {message[:1].lower()}{message[1:]} (got {given})"
+
+
+def _as_written(loc: tuple[int | str, ...], schema: type[BaseModel]) -> tuple[int | str, ...]:
+    """pydantic puts a tagged union's tag into the location (`control.trajectory.nope` for
+    `[control] kind = "trajectory"`, `nope = 1`): follow `schema` along it and drop the tags."""
+    kept: list[int | str] = []
+    model: type[BaseModel] | None = schema
+    parts = iter(loc)
+    for part in parts:
+        kept.append(part)
+        field = (
+            model.model_fields.get(part) if model is not None and isinstance(part, str) else None
+        )
+        if field is None:
+            model = None
+        elif isinstance(field.discriminator, str):
+            tag = next(parts, None)
+            model = next(
+                (m for m in get_args(field.annotation) if tag in _tags(m, field.discriminator)),
+                None,
+            )
+        else:
+            model = field.annotation if _is_model(field.annotation) else None
+    return tuple(kept)
+
+
+def _tags(model: object, key: str) -> tuple[object, ...]:
+    return get_args(model.model_fields[key].annotation) if _is_model(model) else ()
+
+
+def _is_model(annotation: object) -> TypeGuard[type[BaseModel]]:
+    return isinstance(annotation, type) and issubclass(annotation, BaseModel)
 
 
 def _shorten(text: str, limit: int = 60) -> str:

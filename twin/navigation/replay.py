@@ -68,7 +68,7 @@ class Recording:
         except tomllib.TOMLDecodeError as error:
             raise TwinError(f"recording {where}: its scenario is not valid TOML: {error}") from None
         except ValidationError as error:
-            raise TwinError(validation_message(error, where)) from None
+            raise TwinError(validation_message(error, where, Scenario)) from None
         if not isinstance(scenario.control, Navigation):
             raise TwinError(f"recording {where} is not of a navigation scenario — record one")
         self.check_recorded_with(scenario, where)

@@ -210,7 +210,7 @@ def checked_run(path: Path, name: str, values: dict[str, Value], raw: dict[str, 
     try:
         scenario = Scenario.model_validate(table)
     except ValidationError as error:
-        raise TwinError(validation_message(error, where)) from None
+        raise TwinError(validation_message(error, where, Scenario)) from None
     check_builds(scenario, where)
     return Run(name, values, scenario)
 
