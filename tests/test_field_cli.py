@@ -67,7 +67,7 @@ def test_a_fit_that_all_but_interpolates_says_its_residual_means_little(
     tmp_path: Path, points: int, warned: bool
 ) -> None:
     """21 points give the 63 field components a pair that degree 7 has coefficients: the
-    residual reads 0.0000 mT for a map 14 % off on fresh points."""
+    residual reads 0.0000 mT for a map 15 % off on fresh points (`twin field validate`)."""
     out = tmp_path / "fit.json"
     result = run("fit", "--points", str(points), "--current-vectors", "3", "--out", str(out))
     assert result.returncode == 0, result.stderr

@@ -89,6 +89,8 @@ def test_all_scenarios_write_table_two(all_runs: Path) -> None:
         assert health["ok"], (path.stem, health)
         assert not metrics["tolerance_failures"]
     assert "TROUBLE" not in table
+    # the shipped static scenarios give the plant the model's parameters, and the table says so
+    assert "a consistency check of the twin, not a reproduction" in table
 
 
 def test_stiffer_plant_bends_less_and_the_error_grows(tmp_path: Path) -> None:

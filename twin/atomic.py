@@ -205,7 +205,7 @@ def _record(path: Path) -> None:
         entries = _ledger(path.parent)
         info = path.lstat()
         sig = _signature(info) if stat.S_ISREG(info.st_mode) else ""
-        if entries.get(path.name) == sig and path.name in entries:
+        if entries.get(path.name) == sig:
             return
         _write_ledger(path.parent, entries | {path.name: sig})
 

@@ -162,7 +162,7 @@ def calibrate(
     Default: the stiffness and moment scales, the base tilt; optional: magnet offset, twist."""
     import math
 
-    from twin.calibration.fit import fit_problems, key_value
+    from twin.calibration.fit import key_value
     from twin.calibration.run import run_calibration
 
     keys = tuple(key.strip() for key in fit.split(",") if key.strip())
@@ -177,10 +177,9 @@ def calibrate(
         f"({result.evaluations} model evaluations, {result.seconds:.2f} s)"
     )
     typer.echo(f"calibrated scenario: {calibrated}")
-    problems = fit_problems(result, m)
-    for problem in problems:
+    for problem in result.problems:
         typer.echo(f"warning: calibration: {problem}", err=True)
-    if problems:
+    if result.problems:
         raise typer.Exit(1)
 
 

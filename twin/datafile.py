@@ -157,13 +157,11 @@ def check_spread(path: Path, points: np.ndarray, what: str) -> None:
 def check_repeats(path: Path, rows: np.ndarray, lines: tuple[int, ...], what: str) -> None:
     """Refuse a row that repeats an earlier one's `what` (the columns in `rows`): a fit
     would count it twice, and a held-out score could test it on the row it was fitted to."""
-    _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
-    if (counts > 1).any():
-        original = int(first[np.argmax(counts > 1)])
-        again = next(
-            i for i in range(original + 1, len(rows)) if np.array_equal(rows[i], rows[original])
-        )
-        raise TwinError(
-            f"{path} row {lines[again]} repeats row {lines[original]}'s {what} — average repeated "
-            "readings into one row"
-        )
+    first: dict[tuple[float, ...], int] = {}
+    for again, row in enumerate(map(tuple, rows.tolist())):
+        original = first.setdefault(row, again)
+        if original != again:
+            raise TwinError(
+                f"{path} row {lines[again]} repeats row {lines[original]}'s {what} — average "
+                "repeated readings into one row"
+            )

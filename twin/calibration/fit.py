@@ -119,6 +119,7 @@ class Fit:
     evaluations: int
     seconds: float
     status: str  # least squares' message
+    problems: list[str]  # why the fit is not to be trusted (`fit_problems`); empty when it is
 
     def fibre_tip_errors(self, m: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
         """The fibre's tip errors (n,) before and after, where the twist is fitted."""
@@ -247,18 +248,20 @@ def calibrate(setup: Setup, m: Measurements, start: ModelParameters, keys: tuple
     sd = np.sqrt(np.diag(covariance))
     fitted = parameters(solution.x)
     after = predictor(fitted)
+    correlation = covariance / np.outer(sd, sd)
     return Fit(
         keys=keys,
         start=start,
         parameters=fitted,
         sigma={key: float(s * KEYS[key].unit) for key, s in zip(keys, sd, strict=True)},
-        correlation=covariance / np.outer(sd, sd),
+        correlation=correlation,
         condition=condition,
         before=before,
         after=after,
         evaluations=predictor.evaluations,
         seconds=time.perf_counter() - began,
         status=str(solution.message),
+        problems=fit_problems(keys, fitted, after.tip_errors(m), correlation),
     )
 
 
@@ -268,28 +271,33 @@ MAX_TIP_RMS = 3e-3
 MAX_CORRELATION = 0.99
 
 
-def fit_problems(fit: Fit, m: Measurements) -> list[str]:
+def fit_problems(
+    keys: tuple[str, ...],
+    fitted: ModelParameters,
+    tip_errors: np.ndarray,
+    correlation: np.ndarray,
+) -> list[str]:
     """Why a fit that ran is not to be trusted, one phrase each; empty when it is."""
     found = []
-    for key in fit.keys:
-        value, (low, high) = getattr(fit.parameters, KEYS[key].field), KEYS[key].bounds
+    for key in keys:
+        value, (low, high) = getattr(fitted, KEYS[key].field), KEYS[key].bounds
         if min(value - low, high - value) <= 1e-6 * (high - low):
             bound = (low if value - low < high - value else high) * KEYS[key].unit
             found.append(
                 f"{key} stopped at its bound {bound:g}: the measurements (their units, the "
                 "coils' polarity) or the scenario's configuration are likely not the rig's"
             )
-    rms = float(np.sqrt((fit.after.tip_errors(m) ** 2).mean()))
+    rms = float(np.sqrt((tip_errors**2).mean()))
     if rms > MAX_TIP_RMS:
         found.append(
             f"the fitted model still misses the tips by {1e3 * rms:.1f} mm RMS (over "
             f"{1e3 * MAX_TIP_RMS:g} mm, the tube's diameter): it does not explain these "
             "measurements"
         )
-    for i, j in zip(*np.triu_indices(len(fit.keys), 1), strict=True):
-        if abs(fit.correlation[i, j]) > MAX_CORRELATION:
+    for i, j in zip(*np.triu_indices(len(keys), 1), strict=True):
+        if abs(correlation[i, j]) > MAX_CORRELATION:
             found.append(
-                f"{fit.keys[i]} and {fit.keys[j]} are correlated {fit.correlation[i, j]:+.3f}: "
+                f"{keys[i]} and {keys[j]} are correlated {correlation[i, j]:+.3f}: "
                 "the measurements barely tell them apart — vary the field more, or fit one"
             )
     return found

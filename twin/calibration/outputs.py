@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import atomic
-from twin.calibration.fit import KEYS, Fit, fit_problems, key_value
+from twin.calibration.fit import KEYS, Fit, key_value
 from twin.calibration.measurements import Measurements
 from twin.errors import TwinError
 from twin.scenario.model import ModelParameters
@@ -113,7 +113,7 @@ def document(fit: Fit, m: Measurements, scenario_path: Path) -> dict[str, object
             else None
         ),
         "unconverged_solves_after": int((~fit.after.converged).sum()),
-        "problems": fit_problems(fit, m),
+        "problems": fit.problems,
         "evaluations": fit.evaluations,
         "fit_seconds": fit.seconds,
         "status": fit.status,

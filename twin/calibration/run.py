@@ -38,7 +38,7 @@ def run_calibration(
     chain = model_chain(design, scenario.magnets, start)
     base = mount_position(chain, scenario.configuration)
     m = read_measurements(measurements, chain, Fibre.from_design(design), base, coils, field_map)
-    calibrated_scenario(text, scenario, start, scenario_path)  # a file it cannot rewrite
+    calibrated_scenario(text, scenario, start, measurements)  # a file it cannot rewrite
     setup = Setup(design, scenario.magnets, scenario.fidelity, scenario.configuration, field_map)
     fit = calibrate(setup, m, start, keys)
     calibrated = write_outputs(out, fit, m, scenario_path, text)

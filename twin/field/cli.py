@@ -109,9 +109,8 @@ def fit(
     if 3 * points < 2 * basis_size(degree):  # each pair's field: 3 components a point
         typer.echo(
             f"warning: {3 * points} field components a pair for {basis_size(degree)} "
-            "coefficients: "
-            "the fit all but interpolates, so its residual says little — run `twin field "
-            "validate` on it, or fit more points",
+            "coefficients: the fit all but interpolates, so its residual says little — run "
+            "`twin field validate` on it, or fit more points",
             err=True,
         )
 

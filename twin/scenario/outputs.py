@@ -20,7 +20,7 @@ from twin.model.mjcf import mount_rotation
 from twin.navigation.figures import report_lines
 from twin.plant.plant import PAST_STOP
 from twin.scenario.metrics import MM, analysed, errors, model_of
-from twin.scenario.schema import Mismatch, Scenario
+from twin.scenario.schema import Scenario
 from twin.sensors.vision import VISION, VisionShape
 
 # One colour per estimate in every figure, so the time series and the tip paths read alike.
@@ -167,7 +167,7 @@ def write_report(
             + " | ".join(_paper_cell(paper, k) for k in ("dx", "dy", "dz", "dd"))
             + " |"
         )
-        if scenario.mismatch == Mismatch():
+        if scenario.without_mismatch:
             lines += [
                 "",
                 "The plant has the model's own parameters here (no `[mismatch]`): the twin's "
@@ -299,11 +299,10 @@ def _estimate_rows(metrics: dict[str, Any]) -> list[str]:
         return []
     lines = ["| estimate vs truth, mean (std) | tip (mm) | shape (mm) |", "|---|---|---|"]
     for label, key in (("model", "model"), ("FBG", "fbg"), ("fusion", "fusion")):
-        if key in tip and key in shape:
-            t, d = tip[key], shape[key]
-            lines.append(
-                f"| {label} | {t['mean']:.2f} ({t['std']:.2f}) | {d['mean']:.2f} ({d['std']:.2f}) |"
-            )
+        t, d = tip[key], shape[key]
+        lines.append(
+            f"| {label} | {t['mean']:.2f} ({t['std']:.2f}) | {d['mean']:.2f} ({d['std']:.2f}) |"
+        )
     return lines
 
 

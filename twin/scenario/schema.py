@@ -518,6 +518,12 @@ class Scenario(_Strict):
         return filled
 
     @property
+    def without_mismatch(self) -> bool:
+        """The plant built with the model's own parameters: its errors check MuJoCo's chain
+        against the quasi-static model, they do not reproduce a rig's."""
+        return self.mismatch == Mismatch()
+
+    @property
     def closes_the_loop(self) -> bool:
         """Closed loops and navigation: the model fused with the FBG fibre. Open loops read
         no fibre and use none of the closed loop's sections."""

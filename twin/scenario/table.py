@@ -10,21 +10,25 @@ def _cell(mean: float, std: float, digits: int = 2) -> str:
 
 
 def table_two(results: list[Result]) -> str:
+    static = [r for r in results if not {"tracking_error_mm", "navigation"} & set(r.metrics)]
+    caveat = (
+        " These scenarios give the plant the model's own parameters (no mismatch), so the "
+        "twin's columns measure how closely MuJoCo's dynamic chain settles onto the paper's "
+        "quasi-static equilibrium: a consistency check of the twin, not a reproduction of the "
+        "rig's errors (the closed-loop scenarios below carry a rig-like mismatch)."
+        if all(r.scenario.without_mismatch for r in static)
+        else ""
+    )
     lines = [
         "# The twin beside the paper: static experiments (Table II)",
         "",
-        "Twin: plant (MuJoCo) vs quasi-static model, mean (std) in mm. These scenarios give "
-        "the plant the model's own parameters (no mismatch), so the twin's columns measure how "
-        "closely MuJoCo's dynamic chain settles onto the paper's quasi-static equilibrium: a "
-        "consistency check of the twin, not a reproduction of the rig's errors. Paper: its "
-        "model vs stereo vision on the rig, where the model's errors are the rig's unknowns "
-        "(the closed-loop scenarios below carry a rig-like mismatch).",
+        "Twin: plant (MuJoCo) vs quasi-static model, mean (std) in mm. Paper: its model vs "
+        "stereo vision on the rig." + caveat,
         "",
         "| scenario | configuration | B_max (mT) | Δx twin | Δy twin | Δz twin | Δd twin "
         "| Δx paper | Δy paper | Δz paper | Δd paper | health |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    static = [r for r in results if not {"tracking_error_mm", "navigation"} & set(r.metrics)]
     for r in static:
         tip, shape = r.metrics["tip_error_mm"], r.metrics["shape_error_mm"]
         paper = r.scenario.paper

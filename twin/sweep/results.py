@@ -200,22 +200,26 @@ def summary_text(plan: Plan, rows: list[Row], shown: list[str]) -> str:
 def plot_against(key: str, metrics: list[str], rows: list[Row]) -> bytes:
     """One panel per metric, its value in each finished run against the run's `key`: the
     unhealthy ones as red crosses."""
-    done = [row for row in rows if row["status"] in FINISHED]
-    colours = ["tab:red" if row["status"] == "unhealthy" else "tab:blue" for row in done]
-    markers = ["x" if row["status"] == "unhealthy" else "o" for row in done]
+    groups = [
+        ([row for row in rows if row["status"] == status], style)
+        for status, style in (
+            ("ok", {"c": "tab:blue", "label": "ok"}),
+            ("unhealthy", {"c": "tab:red", "marker": "x", "label": "unhealthy"}),
+        )
+    ]
     cols = 3
     lines = max(1, math.ceil(len(metrics) / cols))
     fig = Figure(figsize=(4 * cols, 2.8 * lines), layout="constrained")
     axes = fig.subplots(lines, cols, squeeze=False).ravel()
-    x = [_axis_value(row.get(key)) for row in done]
     for ax, metric in zip(axes, metrics, strict=False):
-        for xi, yi, colour, marker in zip(
-            x, [row.get(metric) for row in done], colours, markers, strict=True
-        ):
-            ax.scatter(xi, yi, s=14, c=colour, marker=marker)
+        for group, style in groups:
+            x = [_axis_value(row.get(key)) for row in group]
+            ax.scatter(x, [row.get(metric) for row in group], s=14, **style)
         ax.set_xlabel(key, fontsize=8)
         ax.set_ylabel(metric, fontsize=8)
         ax.tick_params(labelsize=7)
+    if metrics and groups[1][0]:  # which mark is which, where both kinds are there
+        axes[0].legend(fontsize=7)
     for ax in axes[len(metrics) :]:
         ax.set_visible(False)
     buffer = io.BytesIO()
