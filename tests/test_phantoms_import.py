@@ -104,7 +104,9 @@ def _nan(folder: Path) -> Path:
         (lambda d: tube(d / "long.stl", height=150.0), [], "does not fit"),
         (lambda d: tube(d / "t.stl"), ["--threshold", "-1"], "--threshold"),
         (lambda d: tube(d / "r.stl"), ["--centreline", "{negative}"], "must be positive"),
-        (lambda d: tube(d / "f.stl"), ["--centreline", "{beyond}"], "lies outside the mesh"),
+        (lambda d: tube(d / "f.stl"), ["--centreline", "{beyond}"], "row 4 at (0, 0, -500)"),
+        (lambda d: tube(d / "h.stl"), ["--centreline", "{unnamed}"], "give a header line"),
+        (lambda d: tube(d / "s.stl"), ["--centreline", "{short}"], "row 3 has 3 values"),
     ],
     ids=[
         "unreadable",
@@ -117,13 +119,21 @@ def _nan(folder: Path) -> Path:
         "bad-coacd-option",
         "negative-lumen-radius",
         "centreline-beyond-the-mesh",
+        "centreline-header-without-units",
+        "centreline-row-missing-its-radius",
     ],
 )
 def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args, expected):
     mesh = make(tmp_path)
-    centrelines = {"negative": "0,0,14,-1\n0,0,0,-1\n0,0,-14,-1", "beyond": "0,0,14\n0,0,-500"}
-    for name, rows in centrelines.items():
-        (tmp_path / f"{name}.csv").write_text(f"x_mm,y_mm,z_mm,radius_mm\n{rows}\n")
+    # Rows are named by their line in the file: comments and blank lines count.
+    centrelines = {
+        "negative": "x_mm,y_mm,z_mm,radius_mm\n0,0,14,-1\n0,0,0,-1\n0,0,-14,-1",
+        "beyond": "x_mm,y_mm,z_mm\n# entry first\n0,0,14\n0,0,-500",
+        "unnamed": "x,y,z\n0,0,14\n0,0,-14",
+        "short": "x_mm,y_mm,z_mm,radius_mm\n0,0,14,4\n0,0,-14",
+    }
+    for name, text in centrelines.items():
+        (tmp_path / f"{name}.csv").write_text(f"{text}\n")
     args = [a.format(**{k: str(tmp_path / f"{k}.csv") for k in centrelines}) for a in args]
     before = snapshot(tmp_path)
     result = twin(tmp_path, str(mesh), "--name", "bad", *FAST, *args)

@@ -16,6 +16,7 @@ import pytest
 
 from twin.cli import run_cli
 from twin.paths import SCENARIOS
+from twin.scenario.schema import fingerprint
 from twin.sweep.backends import TEST_HOOK
 from twin.sweep.results import TIMING
 from twin.sweep.spec import SweepFile, load_plan
@@ -248,6 +249,19 @@ def test_resume_runs_again_what_ran_on_a_base_scenario_since_changed(
     [after] = table(out)
     assert after["scenario_fingerprint"] != before["scenario_fingerprint"]
     assert after["tip_error_mm.y.mean"] != before["tip_error_mm.y.mean"]
+
+
+def test_a_sweep_grown_past_ten_runs_keeps_the_names_resume_finds(tmp_path: Path) -> None:
+    # The first key varies slowest: values appended to it append runs. Zero-padded names
+    # (x-3 → x-03 past ten runs) made --resume find none of the runs already done.
+    grid = 'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = {}\n'
+    grid += '"control.settle_s" = [0.5, 1]\n'
+    few = load_plan(write_sweep(tmp_path, grid.format("[2, 3]"), "grown"))
+    many = load_plan(write_sweep(tmp_path, grid.format("[2, 3, 4, 5, 6, 7]"), "grown"))
+    assert len(many.runs) == 12
+    for run, again in zip(few.runs, many.runs, strict=False):
+        assert run.name == again.name
+        assert fingerprint(run.scenario) == fingerprint(again.scenario)
 
 
 def test_one_number_written_two_ways_is_not_a_varied_key(tmp_path: Path) -> None:

@@ -81,18 +81,23 @@ class NumberTable:
 
 
 def read_number_table(
-    path: Path, max_bytes: int, max_rows: int, row: str, columns: Callable[[list[str]], Header]
+    path: Path,
+    what: str,
+    max_bytes: int,
+    max_rows: int,
+    row: str,
+    columns: Callable[[list[str]], Header],
 ) -> tuple[NumberTable, Header]:
-    """A measurements CSV (a header row, then one row of numbers per `row`; blank lines and
+    """A `what` CSV (a header row, then one row of numbers per `row`; blank lines and
     lines starting with '#' skipped), and what `columns` makes of its header (it refuses a
     header it cannot use — first, as a wrong header also makes every row the wrong length).
     A file without rows, a row of the wrong length or a cell that is not a finite number is
     refused in one line naming the row and column; a row is named by its line in the file."""
-    data = read_bytes(path, "measurements", max_bytes=max_bytes)
+    data = read_bytes(path, what, max_bytes=max_bytes)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as error:
-        raise TwinError(f"measurements file {path} is not UTF-8 text: {error.reason}") from None
+        raise TwinError(f"{what} file {path} is not UTF-8 text: {error.reason}") from None
     numbered = [
         (number, line)
         for number, line in enumerate(text.splitlines(), start=1)

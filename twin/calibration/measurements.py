@@ -77,6 +77,7 @@ def read_measurements(
     n_segments = len(chain.segment_arcs())
     read, (given, measured_segments, has_gratings) = read_number_table(
         path,
+        "measurements",
         16 << 20,
         MAX_ROWS,
         "held field",

@@ -52,7 +52,12 @@ class MeasuredFit:
 
 def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
     read, _ = read_number_table(
-        path, 64 << 20, MAX_ROWS, "probe reading", lambda header: _check_columns(path, header)
+        path,
+        "measurements",
+        64 << 20,
+        MAX_ROWS,
+        "probe reading",
+        lambda header: _check_columns(path, header),
     )
     table, data = read.columns((*POSITION, *CURRENTS, *FIELD)), read.data
     positions = table[:, :3] * 1e-3

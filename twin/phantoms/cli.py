@@ -15,6 +15,7 @@ import numpy as np
 import trimesh
 import typer
 
+from twin.datafile import MAX_BYTES, read_number_table
 from twin.errors import TwinError
 from twin.field import load_coils
 from twin.phantoms import checks, decompose
@@ -61,31 +62,45 @@ def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
     return mesh
 
 
-def read_centreline(path: Path, scale: float) -> tuple[np.ndarray, np.ndarray | None]:
-    """x_mm,y_mm,z_mm[,radius_mm] rows (the mesh's units, times `scale`) → m."""
-    try:
-        rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except (OSError, ValueError) as error:
-        raise TwinError(f"centreline {path} cannot be read: {error}") from None
-    if rows.shape[1] not in (3, 4, 5) or len(rows) < 2 or not np.isfinite(rows).all():
-        raise TwinError(
-            f"centreline {path} needs ≥ 2 finite rows of x_mm,y_mm,z_mm[,radius_mm] "
-            "after a header line"
-        )
+CENTRELINE_COLUMNS = ["x_mm", "y_mm", "z_mm", "radius_mm", "branch"]
+MAX_CENTRELINE_ROWS = 100_000
+
+
+def read_centreline(
+    path: Path, scale: float
+) -> tuple[np.ndarray, np.ndarray | None, tuple[int, ...]]:
+    """x_mm,y_mm,z_mm[,radius_mm[,branch]] rows (the mesh's units, times `scale`) → m, and
+    each row's line in the file (messages name a row by it)."""
+
+    def columns(header: list[str]) -> None:
+        if len(header) < 3 or header != CENTRELINE_COLUMNS[: len(header)]:
+            raise TwinError(
+                f"centreline {path} has columns {','.join(header)} — give a header line "
+                "x_mm,y_mm,z_mm, or x_mm,y_mm,z_mm,radius_mm"
+            )
+
+    table, _ = read_number_table(
+        path, "centreline", MAX_BYTES, MAX_CENTRELINE_ROWS, "centreline sample", columns
+    )
+    rows, lines = table.values, table.lines
+    if len(rows) < 2:
+        raise TwinError(f"centreline {path} has one row — give ≥ 2 samples along the lumen")
     points = rows[:, :3] * scale * mm
     radius = rows[:, 3] * scale * mm if rows.shape[1] >= 4 else None
     if radius is not None and (radius <= 0).any():
         row = int(np.argmax(radius <= 0))
         raise TwinError(
-            f"centreline {path} row {row + 2}: radius_mm = {rows[row, 3]:g} — the lumen's "
+            f"centreline {path} row {lines[row]}: radius_mm = {rows[row, 3]:g} — the lumen's "
             "radius must be positive (or leave the column out to have it measured)"
         )
     if (np.linalg.norm(np.diff(points, axis=0), axis=1) == 0).all():
         raise TwinError(f"centreline {path}: all its rows are the same point — give the path")
-    return points, radius
+    return points, radius, lines
 
 
-def check_centreline_in_mesh(path: Path, points: np.ndarray, mesh: trimesh.Trimesh) -> None:
+def check_centreline_in_mesh(
+    path: Path, points: np.ndarray, lines: tuple[int, ...], mesh: trimesh.Trimesh
+) -> None:
     """A centreline runs through the lumen: a sample beyond the mesh's bounds (by more than
     CENTRELINE_SLACK, for one that starts just in front of the entry) is in other units or
     belongs to another mesh."""
@@ -95,8 +110,8 @@ def check_centreline_in_mesh(path: Path, points: np.ndarray, mesh: trimesh.Trime
         row = int(np.argmax(outside))
         where = ", ".join(f"{v / mm:g}" for v in points[row])
         raise TwinError(
-            f"centreline {path} row {row + 2} at ({where}) mm lies outside the mesh — it must "
-            "run through the lumen, in the mesh's units"
+            f"centreline {path} row {lines[row]} at ({where}) mm lies outside the mesh — it "
+            "must run through the lumen, in the mesh's units"
         )
 
 
@@ -210,8 +225,8 @@ def import_mesh(
         raise TwinError(f"--name {name!r} must be a plain folder name")
     mesh = read_mesh(file, scale)
     if centreline is not None:
-        points, radius = read_centreline(centreline, scale)
-        check_centreline_in_mesh(centreline, points, mesh)
+        points, radius, lines = read_centreline(centreline, scale)
+        check_centreline_in_mesh(centreline, points, lines, mesh)
     else:
         points, radius = estimate_centreline(mesh), None
     distance = checks.surface_distance(mesh, points)

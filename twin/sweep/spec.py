@@ -174,11 +174,11 @@ def load_plan(path: Path) -> Plan:
     name = sweep.name or sweep_name(path)
     base = base_scenario(path, sweep.scenario)
     raw = tomllib.loads(load_data(base, Scenario, "scenario")[1].decode())  # the base is valid
-    combinations = sweep.combinations()
-    width = len(str(len(combinations) - 1))
+    # Unpadded: a sweep grown past 10 runs keeps its runs' names, so --resume finds them
+    # (zero-padded, x-3 became x-03 and nothing was reused).
     runs = [
-        checked_run(path, f"{name}-{k:0{width}d}", values, raw)
-        for k, values in enumerate(combinations)
+        checked_run(path, f"{name}-{k}", values, raw)
+        for k, values in enumerate(sweep.combinations())
     ]
     return Plan(path, name, base, sweep.keys(), runs)
 
