@@ -6,9 +6,13 @@ boundary, `twin.cli.run_cli`, on the local pool and on a local Ray."""
 from __future__ import annotations
 
 import csv
+import http.server
 import math
 import shutil
+import threading
+import time
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -139,6 +143,49 @@ def test_a_bad_sweep_file_is_refused_in_one_line(
     path = write_sweep(tmp_path, text, "bad")
     capsys.readouterr()
     assert sweep(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and pattern in err, err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture
+def web_server() -> Iterator[str]:
+    """HOST:PORT of a plain HTTP server: it answers, but it is not a Ray head."""
+
+    class Quiet(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args: object) -> None:  # stderr is the test's to read
+            pass
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), Quiet)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"127.0.0.1:{server.server_address[1]}"
+    server.shutdown()
+
+
+@pytest.mark.parametrize(
+    ("address", "pattern"),
+    [
+        ("web", "answers, but not as Ray does"),  # Ray itself waited on it until killed
+        ("127.0.0.1:1", "cannot reach the Ray cluster at 127.0.0.1:1"),
+        ("head-without-port", "give HOST:PORT"),
+    ],
+)
+def test_an_address_that_is_not_a_ray_head_is_refused_in_seconds(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    web_server: str,
+    address: str,
+    pattern: str,
+) -> None:
+    address = web_server if address == "web" else address
+    capsys.readouterr()
+    start = time.perf_counter()
+    assert (
+        sweep(write_sweep(tmp_path), tmp_path / "out", "--backend", "ray", "--address", address)
+        == 2
+    )
+    assert time.perf_counter() - start < 20  # the checks time out after 5 s
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and pattern in err, err
     assert not (tmp_path / "out").exists()

@@ -245,17 +245,36 @@ def _ray(address: str | None, workers: int) -> Iterator[None]:
         ray.shutdown()
 
 
+# What an HTTP/2 client sends first: the preface, then an empty SETTINGS frame. Ray's head
+# (GCS) and its client server (ray://) are gRPC servers, whose first frame back is SETTINGS.
+HTTP2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+HTTP2_SETTINGS = 4  # the frame type, byte 3 of a frame's 9-byte header
+REACH_TIMEOUT = 5.0  # s
+
+
 def _check_reachable(address: str) -> None:
-    """Fail in seconds: Ray retries an unreachable head for minutes, logging as it goes."""
+    """Fail in seconds: Ray retries an unreachable head for minutes, logging as it goes, and
+    waits on a port that answers but is not Ray's (a web server) until it is killed."""
     host, _, port = address.removeprefix("ray://").rpartition(":")
     if not host or not port.isdigit():
         raise TwinError(
             f"--address {address!r}: give HOST:PORT, ray://HOST:PORT or auto (a running Ray here)"
         )
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
+        with socket.create_connection((host.strip("[]"), int(port)), REACH_TIMEOUT) as link:
+            link.sendall(HTTP2_HELLO)
+            reply = b""
+            while len(reply) < 9 and (more := link.recv(9 - len(reply))):
+                reply += more
+    except TimeoutError:
+        reply = b""
     except OSError as error:
         raise TwinError(
             f"cannot reach the Ray cluster at {address}: {error.strerror or error} — check "
             "--address, or leave it out for a local Ray"
         ) from None
+    if len(reply) < 9 or reply[3] != HTTP2_SETTINGS:
+        raise TwinError(
+            f"--address {address} answers, but not as Ray does (no gRPC there) — check the "
+            "port: a Ray head listens on 6379, its client server (ray://) on 10001"
+        )
