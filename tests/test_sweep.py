@@ -12,7 +12,7 @@ import shutil
 import threading
 import time
 import tomllib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -21,7 +21,8 @@ import pytest
 from twin.cli import run_cli
 from twin.paths import SCENARIOS
 from twin.scenario.schema import fingerprint
-from twin.sweep.backends import TEST_HOOK
+from twin.sweep import run as sweep_run
+from twin.sweep.backends import TEST_HOOK, Task
 from twin.sweep.results import TIMING
 from twin.sweep.spec import SweepFile, load_plan
 
@@ -309,6 +310,37 @@ def test_a_sweep_grown_past_ten_runs_keeps_the_names_resume_finds(tmp_path: Path
     for run, again in zip(few.runs, many.runs, strict=False):
         assert run.name == again.name
         assert fingerprint(run.scenario) == fingerprint(again.scenario)
+
+
+class _Interrupted:
+    """A backend whose runs finish at once, `finished` of them, before a Ctrl-C."""
+
+    def __init__(self, finished: int) -> None:
+        self.finished = finished
+
+    def __enter__(self) -> _Interrupted:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def run(self, tasks: list[Task], record: Callable[[dict], None]) -> None:
+        for task in tasks[: self.finished]:
+            record({"run": task.run.name, "status": "failed", "reason": "quick", "wall_s": 0.0})
+        raise KeyboardInterrupt
+
+
+def test_the_table_is_rewritten_as_runs_finish_not_after_each_and_kept_on_ctrl_c(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Rewritten after every run, a 10 000-run sweep spent ~1.5 h on its table.
+    text = 'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = [4, 5, 6, 7, 8, 9]\n'
+    plan, out = load_plan(write_sweep(tmp_path, text, "quick")), tmp_path / "out"
+    writes = []
+    monkeypatch.setattr(sweep_run, "write_tables", lambda *a: writes.append(len(a[2])))
+    with pytest.raises(KeyboardInterrupt):
+        sweep_run.run_plan(plan, out, _Interrupted(5), progress=False)
+    assert writes == [1, 5]  # the first at once, then the rest when Ctrl-C ended the runs
 
 
 def test_one_number_written_two_ways_is_not_a_varied_key(tmp_path: Path) -> None:

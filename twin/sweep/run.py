@@ -1,5 +1,5 @@
 """A sweep from file to results: every run validated and built first, the backend started,
-the outputs checked, then the runs, the table rewritten as each one completes."""
+the outputs checked, then the runs, the table rewritten as they complete."""
 
 from __future__ import annotations
 
@@ -24,6 +24,11 @@ from twin.sweep.results import (
     write_tables,
 )
 from twin.sweep.spec import Plan, load_plan
+
+# Between two rewrites of the table: at least this long, and this many times what the last
+# rewrite took (the table's writes then take at most a tenth of the sweep's process).
+MIN_REWRITE_S = 1.0
+REWRITE_SPACING = 10
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,7 @@ def run_plan(
     began = time.perf_counter()
     with backend as runner:
         check_outputs(out, plan, rows)
+        table = _Table(out, plan, rows)
         with _bar(plan, len(rows), progress) as bar:
 
             def record(row: Row) -> None:
@@ -69,10 +75,13 @@ def run_plan(
                     atomic.discard_partial(out / str(row["run"]))
                 if row["status"] not in FINISHED:  # an earlier sweep's would pass for this one's
                     atomic.remove(out / str(row["run"]))
-                write_tables(out, plan, rows)
+                table.changed()
                 bar.update(row["status"] not in FINISHED)
 
-            runner.run(tasks, record)
+            try:
+                runner.run(tasks, record)
+            finally:  # interrupted too: the table holds every run that finished
+                table.write()
     running = time.perf_counter() - began
     write_summary(out, plan, rows)
     return Outcome(plan, in_order(plan, rows), len(plan.runs) - len(todo), running)
@@ -86,6 +95,32 @@ def check_outputs(out: Path, plan: Plan, kept: dict[str, Row]) -> None:
             atomic.check_replaceable(out / run.name, "folder", overwrite=False)
     for name in output_names(plan):
         atomic.check_replaceable(out / name, "file", overwrite=False)
+
+
+class _Table:
+    """results.csv and .parquet, rewritten as runs complete, but not sooner than
+    MIN_REWRITE_S, nor REWRITE_SPACING times the last rewrite's time, after the last: one
+    rewrite takes ~0.1 s at 1 000 rows and ~1.1 s at 10 000, so rewriting after every run
+    of a 10 000-run sweep took ~1.5 h of the sweep's process."""
+
+    def __init__(self, out: Path, plan: Plan, rows: dict[str, Row]) -> None:
+        self.out, self.plan, self.rows = out, plan, rows
+        self.due = 0.0  # time.perf_counter() from which the next change rewrites the table
+        self.pending = False
+
+    def changed(self) -> None:
+        self.pending = True
+        if time.perf_counter() >= self.due:
+            self.write()
+
+    def write(self) -> None:
+        if not self.pending:
+            return
+        start = time.perf_counter()
+        write_tables(self.out, self.plan, self.rows)
+        self.pending = False
+        took = time.perf_counter() - start
+        self.due = start + max(MIN_REWRITE_S, REWRITE_SPACING * took)
 
 
 class _Bar:
