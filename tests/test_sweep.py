@@ -115,6 +115,21 @@ def test_a_bad_combination_refuses_the_sweep_in_one_line_and_writes_nothing(
     assert not (tmp_path / "out").exists()
 
 
+def test_a_large_sweep_is_checked_in_a_pool_and_refused_by_its_first_bad_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 18 runs on 2 workers: checked in a process pool (spec.POOLED_CHECKS); 9-17 cannot be
+    # built (the coils cannot make 900 mT), and the first of them in the plan is named.
+    text = 'scenario = "vertical_square_10mT.toml"\n[grid]\n"control.B_max_mT" = [10, 900]\n'
+    text += f"duration_s = {list(range(4, 13))}\n"
+    path = write_sweep(tmp_path, text, "large")
+    capsys.readouterr()
+    assert sweep(path, tmp_path / "out", "--workers", "2") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "run large-9 (control.B_max_mT=900" in err, err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize(
     ("text", "pattern"),
     [

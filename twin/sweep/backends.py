@@ -12,14 +12,12 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
-import signal
 import socket
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +29,7 @@ from twin import atomic
 from twin.errors import TwinError
 from twin.scenario.build import build_loop
 from twin.scenario.run import Prepared, run_prepared
+from twin.sweep.pool import one_thread_each, process_pool
 from twin.sweep.results import Row, failed_row, ok_row
 from twin.sweep.spec import Run
 
@@ -38,7 +37,6 @@ from twin.sweep.spec import Run
 TEST_HOOK = "TWIN_SWEEP_TEST_HOOK"
 DIED = "its worker process died (it crashed, was killed or ran out of memory)"
 Record = Callable[[Row], None]
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -96,8 +94,7 @@ class Serial:
 
 
 class LocalPool:
-    """A process pool on this machine. Spawned workers: MuJoCo's EGL contexts and numba's
-    threads do not survive a fork after they started."""
+    """A process pool on this machine (`pool.process_pool`)."""
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
@@ -105,7 +102,7 @@ class LocalPool:
     def run(self, tasks: list[Task], record: Record) -> None:
         waiting = deque(tasks)
         try:
-            with _one_thread_each():
+            with one_thread_each():
                 while waiting:
                     for lost in self._until_broken(waiting, record):
                         # its worker was ended with the pool, perhaps in the middle of writing
@@ -119,7 +116,7 @@ class LocalPool:
     def _until_broken(self, waiting: deque[Task], record: Record) -> list[Task]:
         """Run tasks off `waiting` until it is empty or the pool breaks; the runs in flight
         when it broke are returned."""
-        with _pool(self.workers) as pool:
+        with process_pool(self.workers) as pool:
             flying: dict[Future[Row], Task] = {}
             while waiting or flying:
                 while waiting and len(flying) < self.workers:
@@ -140,47 +137,11 @@ class LocalPool:
         return []
 
     def _alone(self, task: Task, record: Record) -> None:
-        with _pool(1) as pool:
+        with process_pool(1) as pool:
             try:
                 record(pool.submit(execute, task).result())
             except BrokenProcessPool:
                 record(failed_row(task.run, "killed", DIED))
-
-
-@contextlib.contextmanager
-def _one_thread_each() -> Iterator[None]:
-    """Spawned workers inherit this environment: one BLAS/OpenMP thread each, as Ray gives its
-    tasks. A worker's own BLAS threads only spin against the other workers (on 2 cores, two
-    workers ran each run 2.5x slower than one process alone). A user's own setting stands."""
-    added = [name for name in THREAD_VARIABLES if name not in os.environ]
-    os.environ.update(dict.fromkeys(added, "1"))
-    try:
-        yield
-    finally:
-        for name in added:
-            os.environ.pop(name, None)
-
-
-@contextlib.contextmanager
-def _pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    pool = ProcessPoolExecutor(
-        workers, mp_context=multiprocessing.get_context("spawn"), initializer=_deaf_to_ctrl_c
-    )
-    try:
-        yield pool
-    except BaseException:  # Ctrl-C: runs in flight end with their workers; the table is whole
-        # The workers ignore the terminal's SIGINT (one that arrived while a worker was still
-        # importing left the pool waiting on it at exit, for as long as a run takes): they
-        # are ended here instead, and their half-written folders discarded by the caller.
-        for process in list(getattr(pool, "_processes", {}).values()):
-            process.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown()
-
-
-def _deaf_to_ctrl_c() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class RayTasks:
@@ -202,9 +163,9 @@ class RayTasks:
                     record(failed_row(task.run, "killed", f"its Ray worker died: {first}"))
 
 
-@contextlib.contextmanager
-def open_backend(name: str, workers: int | None, address: str | None) -> Iterator[Backend]:
-    """The named backend, started (a local Ray on demand) and shut down after."""
+def local_workers(name: str, workers: int | None, address: str | None) -> int:
+    """The processes a sweep runs on this machine (`--workers`, by default one a core), once
+    the options are known to go together."""
     if address is not None and name != "ray":
         raise TwinError("--address names a Ray cluster — add --backend ray, or drop --address")
     if address is not None and workers is not None:
@@ -212,7 +173,13 @@ def open_backend(name: str, workers: int | None, address: str | None) -> Iterato
             "--workers sizes this machine's pool or local Ray; a cluster at --address uses its "
             "own CPUs — drop one of them"
         )
-    count = workers or len(os.sched_getaffinity(0))  # the cores this process may use
+    return workers or len(os.sched_getaffinity(0))  # the cores this process may use
+
+
+@contextlib.contextmanager
+def open_backend(name: str, workers: int | None, address: str | None) -> Iterator[Backend]:
+    """The named backend, started (a local Ray on demand) and shut down after."""
+    count = local_workers(name, workers, address)
     if name == "local":
         yield LocalPool(count)
         return

@@ -13,7 +13,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from twin import atomic
-from twin.sweep.backends import Backend, Task, open_backend
+from twin.sweep.backends import Backend, Task, local_workers, open_backend
 from twin.sweep.results import (
     FINISHED,
     Row,
@@ -48,7 +48,8 @@ def run_sweep(
     resume: bool = False,
     progress: bool = True,
 ) -> Outcome:
-    plan = load_plan(path)  # every input error before any output
+    # every input error before any output: the options' before the runs' (which take a while)
+    plan = load_plan(path, local_workers(backend, workers, address), progress)
     return run_plan(plan, out, open_backend(backend, workers, address), resume, progress)
 
 

@@ -9,23 +9,28 @@ a bad combination refuses the whole sweep before anything runs.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import math
 import re
+import sys
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field, ValidationError, field_validator, model_validator
+from tqdm import tqdm
 
 from twin.datafile import load_data
 from twin.errors import TwinError, validation_message
 from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
 from twin.scenario.schema import Scenario, _Strict
+from twin.sweep.pool import one_thread_each, process_pool
 
 Value = bool | int | float | str
 NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"  # a scenario name: one plain path component
@@ -33,6 +38,9 @@ KEY = re.compile(r"[A-Za-z_]\w*(\.(?:[A-Za-z_]\w*|\d+))*")
 DottedKey = Annotated[str, Field(max_length=200)]  # checked by `_dotted`, with a clearer message
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]
 MAX_RUNS = 100_000
+# A sweep of more runs than this per worker checks them in a process pool: its workers take
+# ~2 s to start, one closed-loop run's check ~0.4 s (a 200-run sweep's checks took 76 s).
+POOLED_CHECKS = 8
 
 
 def _dotted(table: object) -> object:
@@ -168,8 +176,9 @@ class Plan:
         return [k for k in self.keys if len({run.values[k] for run in self.runs}) > 1]
 
 
-def load_plan(path: Path) -> Plan:
-    """The sweep's runs, each validated and built: any bad input is raised here."""
+def load_plan(path: Path, workers: int = 1, progress: bool = False) -> Plan:
+    """The sweep's runs, each validated and built (on `workers` processes, when there are
+    many): any bad input is raised here."""
     sweep = load_data(path, SweepFile, "sweep")[0]
     name = sweep.name or sweep_name(path)
     base = base_scenario(path, sweep.scenario)
@@ -177,9 +186,10 @@ def load_plan(path: Path) -> Plan:
     # Unpadded: a sweep grown past 10 runs keeps its runs' names, so --resume finds them
     # (zero-padded, x-3 became x-03 and nothing was reused).
     runs = [
-        checked_run(path, f"{name}-{k}", values, raw)
+        validated_run(path, f"{name}-{k}", values, raw)
         for k, values in enumerate(sweep.combinations())
     ]
+    check_builds(path, runs, workers, progress)
     return Plan(path, name, base, sweep.keys(), runs)
 
 
@@ -201,8 +211,8 @@ def base_scenario(path: Path, given: str) -> Path:
     )
 
 
-def checked_run(path: Path, name: str, values: dict[str, Value], raw: dict[str, Any]) -> Run:
-    where = f"sweep file {path}: run {name} ({describe(values)})"
+def validated_run(path: Path, name: str, values: dict[str, Value], raw: dict[str, Any]) -> Run:
+    where = _where(path, name, values)
     table = copy.deepcopy(raw)
     for key, value in values.items():
         put(table, key, value, where)
@@ -211,8 +221,11 @@ def checked_run(path: Path, name: str, values: dict[str, Value], raw: dict[str, 
         scenario = Scenario.model_validate(table)
     except ValidationError as error:
         raise TwinError(validation_message(error, where, Scenario)) from None
-    check_builds(scenario, where)
     return Run(name, values, scenario)
+
+
+def _where(path: Path, name: str, values: dict[str, Value]) -> str:
+    return f"sweep file {path}: run {name} ({describe(values)})"
 
 
 def put(table: dict[str, Any], key: str, value: Value, where: str) -> None:
@@ -239,17 +252,54 @@ def put(table: dict[str, Any], key: str, value: Value, where: str) -> None:
             node = node[part_key]
 
 
-def check_builds(scenario: Scenario, where: str) -> None:
-    """Build the run's loop: what only the built parts can check (fields the coils make, rates
-    at whole physics steps). The fibre's calibration is simulation, not a check, and takes
-    seconds per closed-loop run: the check skips it, the run does it."""
+def check_builds(path: Path, runs: list[Run], workers: int, progress: bool) -> None:
+    """Build every run's loop (`build_problem`), in a process pool when the runs are many;
+    the first run, in the plan's order, that cannot be built refuses the sweep."""
+    bad: tuple[Run, str] | None = None
+    with contextlib.ExitStack() as stack:
+        bar = stack.enter_context(
+            tqdm(
+                total=len(runs),
+                desc="checking",
+                unit="run",
+                file=sys.stderr,
+                disable=not progress,
+                dynamic_ncols=True,
+                leave=False,
+            )
+        )
+        pool = None
+        problems: Iterator[str | None] = map(build_problem, runs)
+        if workers > 1 and len(runs) > POOLED_CHECKS * workers:
+            stack.enter_context(one_thread_each())
+            pool = stack.enter_context(process_pool(workers))
+            problems = pool.map(build_problem, runs)
+        for run, problem in zip(runs, problems, strict=True):
+            if problem is not None:
+                bad = run, problem
+                if pool is not None:  # the checks in flight finish, the queued ones are dropped
+                    pool.shutdown(cancel_futures=True)
+                break
+            bar.update()
+    if bad is not None:
+        run, problem = bad
+        raise TwinError(f"{_where(path, run.name, run.values)}: {problem}")
+
+
+def build_problem(run: Run) -> str | None:
+    """Why the run's loop cannot be built, or None: what only the built parts can check (fields
+    the coils make, rates at whole physics steps, targets the tube can reach). The fibre's
+    calibration is simulation, not a check, and takes seconds per closed-loop run: the check
+    skips it, the run does it."""
+    scenario = run.scenario
     quick = scenario.model_copy(
         update={"sensors": scenario.sensors.model_copy(update={"calibrate_fbg": False})}
     )
     try:
         build_loop(quick)
     except TwinError as error:
-        raise TwinError(f"{where}: {error}") from None
+        return str(error)
+    return None
 
 
 def describe(values: dict[str, Value], keys: list[str] | None = None) -> str:
