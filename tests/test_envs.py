@@ -49,11 +49,19 @@ def test_a_random_policy_runs_1000_steps_over_several_episodes() -> None:
         if timestep.step_type is not StepType.FIRST:
             assert np.isfinite(timestep.reward)
         if timestep.last():
-            ends.append((env.physics.time(), timestep.discount, env.physics.failure))
-    # 5 s episodes of 100 steps, each LAST followed by a FIRST (the reset) step
+            failure = env.physics.failure
+            ends.append((env.physics.time(), timestep.discount, timestep.reward, failure))
+    # 5 s episodes of 100 steps, each LAST followed by a FIRST (the reset) step; random
+    # fields swung at full rate throw flexures past their stops now and then, which ends an
+    # episode as unhealthy (discount 0, its step paid nothing), as Gym's Hopper ends
     assert len(ends) >= 9
-    assert all(discount == 1.0 and not failure for _, discount, failure in ends)
-    assert all(t == pytest.approx(5.0) for t, _, _ in ends)
+    for t, discount, reward, failure in ends:
+        if failure:
+            assert "flexures went past their stops" in failure
+            assert (discount, reward) == (0.0, 0.0)
+        else:
+            assert discount == 1.0 and t == pytest.approx(5.0)
+    assert sum(not failure for *_, failure in ends) >= len(ends) / 2
 
 
 def test_the_autopilot_reaches_its_target_through_the_env_as_it_does_headless(
@@ -97,7 +105,13 @@ def test_the_action_acts_at_the_tick_the_observation_came_from(heart_a: Navigati
     obs = timestep.observation
     # the rates integrated once per step, the field at its magnitude after the ramp
     np.testing.assert_allclose(obs["field_angles"], [rate * dt * steps, 0.0], atol=1e-12)
-    assert np.linalg.norm(obs["field"]) == pytest.approx(field, rel=1e-9)
+    # the field the last command's currents make at the estimated magnet: the one asked for,
+    # but for how far the magnet moved over the period (the currents were solved where it was)
+    actuation, seen = env.physics.driver.actuation, env.physics.decision.seen
+    beta = actuation.field_model.unit_field(seen.magnet_positions[:1])[0]
+    np.testing.assert_allclose(obs["field"], beta @ env.physics.loop.samples[-1].command.currents)
+    assert np.linalg.norm(obs["field"]) == pytest.approx(field, rel=1e-3)
+    assert obs["saturated"][0] == 0.0
     # the stage moves at the commanded speed; the encoder trails the set point by < 1 period
     set_point = env.physics.driver.actuation.stage_set
     assert set_point == pytest.approx(-45e-3 + speed * dt * steps, abs=1e-9)
@@ -126,7 +140,7 @@ def test_out_of_bounds_actions_saturate_and_malformed_ones_are_refused(
 
 def test_the_wall_force_above_its_limit_costs_reward() -> None:
     # no field to lift the sagging tube into the entry: the stage drives its tip into the
-    # phantom's face, past the 0.5 N limit
+    # phantom's face, past the 0.5 N limit, until the tube buckles past its flexures' stops
     env = load("heart", "A", force_penalty_per_N_s=10.0, time_limit_s=8.0)
     route = env.task.route
     timestep = env.reset()
@@ -137,10 +151,14 @@ def test_the_wall_force_above_its_limit_costs_reward() -> None:
         truth = env.physics.decision.truth
         now = route.progress(truth.tip_position)
         cost = 10.0 * max(0.0, truth.wall_force - 0.5) * env.control_timestep()
-        assert timestep.reward == pytest.approx(now - progress - cost, abs=1e-12)
+        if env.physics.failure:
+            assert timestep.reward == 0.0  # the step it failed in is paid nothing
+        else:
+            assert timestep.reward == pytest.approx(now - progress - cost, abs=1e-12)
         penalised += cost > 0
         progress = now
-    assert penalised > 10
+    assert penalised >= 2  # the force grows over the limit for a few ticks before it buckles
+    assert "flexures went past their stops" in env.physics.failure and timestep.discount == 0
 
 
 def test_a_health_failure_ends_the_episode_and_the_next_one_starts_clean(
@@ -148,15 +166,35 @@ def test_a_health_failure_ends_the_episode_and_the_next_one_starts_clean(
 ) -> None:
     env = heart_a
     env.reset()
-    env.step(np.zeros(4))
+    for _ in range(5):
+        before = env.step(np.array([0.0, 0.0, 30e-3, 0.0]))
+    time = env.physics.time()
     env.physics.loop.plant.data.qvel[:] = np.nan  # the plant blows up
     timestep = env.step(np.zeros(4))
     assert timestep.last() and timestep.discount == 0.0
-    assert "badqvel" in env.physics.failure  # MuJoCo caught it (and reset its state)
+    assert "reset the state ('badqvel')" in env.physics.failure  # MuJoCo caught it
+    # Its reset state is no tick of this episode: no pay for the jump back to the straight
+    # tube (it paid +0.75 once), no time running back, the last tick's estimate observed.
+    assert timestep.reward == 0.0 and env.physics.time() >= time
+    for name in ("tip_position", "tip_direction", "stage_position", "progress", "to_target"):
+        np.testing.assert_array_equal(timestep.observation[name], before.observation[name])
     timestep = env.step(np.zeros(4))  # the env resets
     assert timestep.first() and not env.physics.failure
     assert all(np.isfinite(v).all() for v in timestep.observation.values())
     assert env.physics.time() == 0.0
+
+
+def test_a_field_the_coils_cannot_make_is_observed_as_made_and_saturated() -> None:
+    # 100 mT along the tube: one pair's 20 A make ~55 mT there
+    env = load("heart", "A", max_field_mT=100.0, time_limit_s=2.0)
+    timestep = env.reset()
+    while not timestep.last():
+        timestep = env.step(np.array([0.0, 0.0, 0.1, 0.0]))
+    obs, command = timestep.observation, env.physics.loop.samples[-1].command
+    assert obs["saturated"][0] == 1.0 and command.saturated
+    assert np.abs(command.currents).max() == pytest.approx(20.0)
+    assert 50e-3 < np.linalg.norm(obs["field"]) < 60e-3 < np.linalg.norm(command.field)
+    assert env.physics.loop.health.as_dict()["saturated_fraction"] > 0.4  # the run's record
 
 
 def test_image_observations_are_the_tip_cameras_frames() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from twin.errors import TwinError
-from twin.loop import Channel, SimLoop, period_steps
+from twin.loop import Channel, Command, SimLoop, period_steps
 from twin.paths import SCENARIOS
 from twin.plant.plant import PAST_STOP
 from twin.scenario.build import build_loop
@@ -27,20 +27,56 @@ def hanging_tube(**fields: object) -> Scenario:
     )
 
 
-def test_a_mujoco_reset_stops_the_run_with_its_reason() -> None:
-    """MuJoCo resets the state on a bad acceleration and carries on from qpos0 at t = 0;
-    a run that went on from there would record a tube that time-travelled."""
+@pytest.mark.parametrize(
+    ("check", "corrupt"),
+    [
+        ("badqacc", lambda data: data.qfrc_applied.__setitem__(slice(None), 1e30)),
+        ("badqvel", lambda data: data.qvel.__setitem__(slice(None), np.nan)),
+        ("badqpos", lambda data: data.qpos.__setitem__(slice(None), np.inf)),
+    ],
+)
+def test_a_mujoco_reset_stops_the_run_with_its_reason(check: str, corrupt) -> None:
+    """MuJoCo resets the state on a bad acceleration, velocity or position and carries on from
+    qpos0 at t = 0; a run that went on from there would record a tube that time-travelled
+    (on a bad velocity it did: only the acceleration's reset stopped the run)."""
     loop = build_loop(hanging_tube())
 
     def kick(sample: object) -> None:
         if loop.time >= 0.5:
-            loop.plant.data.qfrc_applied[:] = 1e30  # an acceleration MuJoCo gives up on
+            corrupt(loop.plant.data)  # a state MuJoCo gives up on
 
     finished = loop.run(2.0, on_sample=kick)
     health = loop.health.as_dict()
     assert not finished and not health["ok"]
-    assert "MuJoCo reset the state" in health["stopped_early"]
+    assert f"MuJoCo reset the state ('{check}')" in health["stopped_early"]
     assert loop.samples[-1].truth.time == pytest.approx(0.5)  # nothing after the reset
+
+
+class _HoldCurrents:  # README's plug-in controller
+    def __init__(self, currents: list[float]) -> None:
+        self.currents = np.asarray(currents, float)
+
+    def reset(self) -> None:
+        pass
+
+    def update(self, time: float, estimate: object) -> Command:
+        return Command(self.currents, field=np.zeros(3), saturated=False)
+
+
+def test_currents_past_the_amplifiers_limits_are_clipped_and_reported() -> None:
+    # A controller of the user's own asked 50 A of a 20 A amplifier: the plant drove 50 A
+    # and the run's health said nothing.
+    loop = build_loop(hanging_tube())
+    loop.controller = _HoldCurrents([50.0, -30.0, 5.0])
+    loop.reset()
+    loop.run(0.5)
+    limits = loop.plant.current_limits
+    np.testing.assert_array_equal(loop.plant.currents, [limits[0], -limits[1], 5.0])
+    assert all(s.command.saturated for s in loop.samples)
+    np.testing.assert_array_equal(loop.samples[-1].command.currents, loop.plant.currents)
+    health = loop.health.as_dict()
+    assert health["saturated_fraction"] == 1.0 and not health["ok"]
+    assert any("saturated" in problem for problem in health["problems"])
 
 
 def test_a_run_without_samples_is_not_ok() -> None:

@@ -124,9 +124,10 @@ class Target:
 class Command:
     """What the controller asks of the rig until its next tick."""
 
-    currents: np.ndarray  # (3,) A, what the amplifiers are asked for
+    currents: np.ndarray  # (3,) A, what the amplifiers are asked for (they clip at their limits)
     field: np.ndarray  # (3,) T, the field the controller wanted at the tip
-    saturated: bool  # the coils could not make it: `currents` were scaled down
+    # the coils could not make it: `currents` were scaled down (or, in the record, clipped)
+    saturated: bool
     target: Target | None = None
     stage_target: float | None = None  # m, where the insertion stage should go (None: stay)
 
@@ -270,7 +271,8 @@ class Health:
         if self.saturated_ticks:
             found.append(
                 f"saturated on {self.saturated_ticks} of {self.ticks} ticks: the field the "
-                "controller wanted was cut to what the coils (or its max_field_mT) allow"
+                "controller wanted was cut to what the coils (or its max_field_mT) allow, or "
+                "its currents to the amplifiers' limits"
             )
         if self.past_stop_ticks:
             found.append(f"flexures past their stops on {self.past_stop_ticks} ticks")
@@ -471,10 +473,8 @@ class SimLoop:
             self.health.non_finite = True
             self.health.stopped = "the plant's state became non-finite"
             return None
-        if self.plant.was_reset():
-            self.health.stopped = (
-                f"MuJoCo reset the state (bad acceleration) before t = {self.time:.3f} s"
-            )
+        if (check := self.plant.reset_by()) is not None:
+            self.health.stopped = f"MuJoCo reset the state ('{check}') before t = {self.time:.3f} s"
             return None
         readings = Readings(self._readings)
         estimate = self.estimator.update(truth.time, readings, truth.currents)
@@ -489,7 +489,8 @@ class SimLoop:
     def _act(self, decision: Decision) -> Sample:
         truth, estimate, readings = decision.truth, decision.estimate, decision.seen.readings
         command = self.controller.update(truth.time, decision.seen)
-        self.plant.set_currents(command.currents)
+        if self.plant.set_currents(command.currents):  # the amplifiers gave their limits
+            command = replace(command, currents=self.plant.currents.copy(), saturated=True)
         if command.stage_target is not None:
             self.plant.set_stage_target(command.stage_target)
         sample = Sample(truth, readings, estimate, command)

@@ -29,11 +29,15 @@ TIP_MOMENT = np.array([0.0, 1e-3, 0.0])  # N·m, for tools that load a bare mode
 def loaded_plant(design: str, fidelity: Fidelity) -> Plant:
     field = load_calibration()
     chain = build_chain(load_design(design))
+    limits = load_coils().current_limits
     plant = Plant(
-        build_spec(chain, design, ModelOptions(fidelity, "horizontal")).compile(), chain, field
+        build_spec(chain, design, ModelOptions(fidelity, "horizontal")).compile(),
+        chain,
+        field,
+        limits,
     )
     tip = plant.state().magnet_positions[0]
-    plant.set_currents(currents_for_field(field, FIELD, tip, load_coils().current_limits).currents)
+    plant.set_currents(currents_for_field(field, FIELD, tip, limits).currents)
     for _ in range(round(3.0 / plant.timestep)):  # settle onto the stops
         plant.step()
     return plant
@@ -43,7 +47,7 @@ def loaded_model(design: str, fidelity: Fidelity) -> tuple[mujoco.MjModel, mujoc
     """A bare model on its stops under gravity and a constant tip moment."""
     chain = build_chain(load_design(design))
     spec = build_spec(chain, design, ModelOptions(fidelity, "horizontal"))
-    plant = Plant(spec.compile(), chain, load_calibration())
+    plant = Plant(spec.compile(), chain, load_calibration(), load_coils().current_limits)
     plant.data.xfrc_applied[plant.model.body(names.magnet(0)).id, 3:] = TIP_MOMENT
     mujoco.mj_step(plant.model, plant.data, round(3.0 / plant.timestep))
     return plant.model, plant.data

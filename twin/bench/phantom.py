@@ -111,6 +111,7 @@ def scene(
         model,
         chain,
         load_calibration(),
+        load_coils().current_limits,
         rest_shape=rest,
         stage=StageDrive(max_speed=stage_speed, start=start),
     )

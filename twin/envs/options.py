@@ -51,8 +51,10 @@ class Options(BaseModel):
     stage_start_mm: Annotated[
         float, Field(ge=-STAGE_HALF_STROKE_MM, le=STAGE_HALF_STROKE_MM)
     ] = -45.0
-    # the action's bounds: the rig's
-    max_field_mT: Annotated[float, Field(gt=0, le=200)] = 80.0
+    # the action's bounds. The field: what the coils make at the tip in every direction
+    # (one pair at its 20 A limit makes ~55 mT there, as the scenarios' 50 mT reach); they
+    # make up to ~√3 times that along a diagonal, and saturate past it
+    max_field_mT: Annotated[float, Field(gt=0, le=100)] = 50.0
     max_steer_rate_deg_per_s: Annotated[float, Field(gt=0, le=360)] = 60.0
     max_stage_speed_mm_per_s: Annotated[float, Field(gt=0, le=100)] = 10.0
     max_tilt_deg: Annotated[float, Field(gt=0, le=85)] = 75.0

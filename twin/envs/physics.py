@@ -39,7 +39,9 @@ class ActionDriver:
 class LoopPhysics(control.Physics):
     """`step(n)` advances the loop by n physics steps (whole control periods), stopping at
     the next control tick's decision; `decision` is that tick: the truth (for the reward)
-    and the estimate with its readings (for the observations)."""
+    and the estimate with its readings (for the observations). `failure` says why the
+    episode cannot go on: the loop stopped (the plant non-finite, MuJoCo reset its state,
+    the estimator diverged), MuJoCo warned, or flexures went past their stops."""
 
     def __init__(
         self, loop: SimLoop, driver: ActionDriver, parts: Parts, scenario: Scenario
@@ -102,3 +104,5 @@ class LoopPhysics(control.Physics):
             self.failure = "; ".join(
                 f"MuJoCo warned {n}× '{w}'" for w, n in health.mujoco_warnings.items()
             )
+        elif health.past_stop_ticks:  # the flexure model does not hold there (`plant.PAST_STOP`)
+            self.failure = f"flexures went past their stops before t = {self.loop.time:.3f} s"

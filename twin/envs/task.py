@@ -16,7 +16,10 @@ wall force above its limit × the period, plus `success_bonus` on success.
 
 Episodes end with discount 0 on success (the true tip within `reached_mm` of the target for
 `reached_hold_s`, as the navigation metrics count "reached") or on a health failure (the
-plant non-finite, the estimator diverged, MuJoCo warned); at the time limit with discount 1.
+plant non-finite, MuJoCo reset its state, the estimator diverged, MuJoCo warned, flexures
+past their stops: `LoopPhysics.failure` says which), whose step is paid nothing; at the time
+limit with discount 1. Saturated coils are no failure — the rig saturates too — but the
+`saturated` observation says so, and `field` is what the currents made.
 """
 
 from __future__ import annotations
@@ -55,7 +58,11 @@ class NavigationTask(control.Task):
             "tip_direction": (3,),  # unit tube axis at the tip, estimated
             "stage_position": (1,),  # m, the encoder
             "wall_force": (1,),  # N, the load cell
-            "field": (3,),  # T, commanded at the tip for the last period
+            # T at the tip for the last period: what the commanded currents make there, by
+            # the controller's field map at the estimated magnet (less than the action asked
+            # for when the coils saturate)
+            "field": (3,),
+            "saturated": (1,),  # 1: the coils could not make the field the action asked for
             "field_angles": (2,),  # rad, (θ_y, θ_z): what the action's rates integrate
             "progress": (1,),  # 0..1 along the route, of the estimate
             "distance": (1,),  # m, estimate to target
@@ -105,7 +112,8 @@ class NavigationTask(control.Task):
         self._progress = progress
         reward -= o.force_penalty_per_N_s * excess * physics.loop.control_period
         distance = float(np.linalg.norm(truth.tip_position - self.route.end))
-        if physics.failure:
+        if physics.failure:  # nothing of a step the physics failed in is paid for
+            reward = 0.0
             self._discount = 0.0
         elif self._dwell.update(truth.time, distance):
             reward += o.success_bonus
@@ -123,7 +131,11 @@ class NavigationTask(control.Task):
         tip = seen.tip_position
         stage = seen.readings.latest(STAGE)
         samples = physics.loop.samples
-        field = samples[-1].command.field if samples else np.zeros(3)
+        command = samples[-1].command if samples else None
+        field = np.zeros(3)
+        if command is not None:
+            beta = physics.driver.actuation.field_model.unit_field(seen.magnet_positions[:1])[0]
+            field = beta @ command.currents
         to_target = self.route.end - tip
         obs: Observation = OrderedDict(
             tip_position=tip.copy(),
@@ -132,7 +144,8 @@ class NavigationTask(control.Task):
                 [physics.driver.actuation.stage_set if stage is None else stage.position]
             ),
             wall_force=np.array([0.0 if stage is None else stage.force]),
-            field=np.array(field, dtype=float),
+            field=field,
+            saturated=np.array([float(command is not None and command.saturated)]),
             field_angles=physics.driver.actuation.field_angles.copy(),
             progress=np.array([self.route.progress(tip)]),
             distance=np.array([np.linalg.norm(to_target)]),

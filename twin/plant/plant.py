@@ -26,6 +26,14 @@ WARNINGS = [
     for name in mujoco.mjtWarning.__members__
     if name.startswith("mjWARN_")
 ]
+_RESET_CHECKS = [
+    int(w)
+    for w in (
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+        mujoco.mjtWarning.mjWARN_BADQACC,
+    )
+]
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,7 @@ class Plant:
         model: mujoco.MjModel,
         chain: Chain,
         field: FieldSource,
+        current_limits: np.ndarray,
         moment_scale: float = 1.0,
         rest_shape: np.ndarray | None = None,
         stage: StageDrive = StageDrive(),
@@ -77,6 +86,7 @@ class Plant:
         self.field = field
         self.model = model
         self.data = mujoco.MjData(self.model)
+        self.current_limits = np.asarray(current_limits, dtype=float)  # A, each pair's amplifier
         self.currents = np.zeros(3)
         self.stage = stage
         self.stage_target = stage.start
@@ -135,8 +145,12 @@ class Plant:
         """s, as `state().time`."""
         return float(self.data.time)
 
-    def set_currents(self, currents: np.ndarray) -> None:
-        self.currents = np.asarray(currents, dtype=float).copy()
+    def set_currents(self, currents: np.ndarray) -> bool:
+        """Drive the coils; an amplifier asked for more than its limit gives its limit, as the
+        rig's do. True if one was."""
+        asked = np.asarray(currents, dtype=float)
+        self.currents = np.clip(asked, -self.current_limits, self.current_limits)
+        return bool((np.abs(asked) > self.current_limits).any())
 
     def set_stage_target(self, position: float) -> None:
         """Where the stage should go (m); it gets there at its drive's speed limit."""
@@ -240,9 +254,14 @@ class Plant:
         counts = [self.data.warning[i].number for i in range(len(WARNINGS))]
         return {name: int(n) for name, n in zip(WARNINGS, counts, strict=True) if n}
 
-    def was_reset(self) -> bool:
-        """MuJoCo resets the state on its own after a bad acceleration (time runs back)."""
-        return bool(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+    def reset_by(self) -> str | None:
+        """The check MuJoCo reset the state by (time runs back), if it did since the last
+        reset: it does so on its own after a non-finite or huge position, velocity or
+        acceleration (`badqpos`, `badqvel`, `badqacc`)."""
+        for check in _RESET_CHECKS:
+            if self.data.warning[check].number:
+                return WARNINGS[check]
+        return None
 
     def is_finite(self) -> bool:
         return bool(np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())

@@ -104,6 +104,7 @@ def build_parts(scenario: Scenario) -> Parts:
         model,
         chain,
         field_map if m.plant_field == "fitted" else BiotSavartField(coils),
+        coils.current_limits,
         moment_scale=m.moment_scale,
         rest_shape=rest.q,
         stage=stage,
