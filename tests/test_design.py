@@ -77,6 +77,12 @@ BAD_DESIGNS = [
     ("tube.segments", '"many"', "tube.segments"),
     ("flexure.cut_width_um", "2000", "cut_width_um must be smaller"),
     ("tube.segments", "40", "do not fit"),
+    # a 10 µm wall under 60 µm flexures: they would bend across the wall (primary stiffer)
+    ("tube.inner_radius_mm", "1.49", "must be thinner than the wall"),
+    # magnets no magnet can be: 4e9 A/m (N48: 1.1e6), 8e8 kg/m³, a 900 mm ring of 0.08 g
+    ("magnets.dipole_moment_Am2", "50", "more than a 10.8 mm³ magnet holds"),
+    ("magnets.mass_g", "9000", "magnets weigh 3000-12000"),
+    ("magnets.thickness_mm", "900", "in a 9.72e+03 mm³ magnet is 8.23 kg/m³"),
 ]
 
 

@@ -33,6 +33,12 @@ Grams = Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)]
 CoreAngle = Annotated[float, Field(ge=-360, le=360, allow_inf_nan=False)]
 Name = Annotated[str, Field(min_length=1, max_length=200)]
 MIN_STATION_GAP = 0.1e-3  # m between FBG stations
+MU_0 = 4e-7 * math.pi  # T·m/A
+# The strongest permanent magnets made (NdFeB N55) have a remanence of ~1.5 T: a magnet's
+# moment is at most B_r/μ0 times its volume.
+MAX_REMANENCE = 1.55  # T
+# Permanent magnets weigh from ~4 900 kg/m³ (ferrite) to ~8 400 (SmCo; NdFeB ~7 500).
+MAGNET_DENSITY = (3000.0, 12000.0)  # kg/m³
 MIN_CORE_SEPARATION_DEG = 1.0  # between outer-core directions
 
 
@@ -206,9 +212,16 @@ def check_buildable(d: Design, source: str | Path) -> None:
         ),
         (d.w >= 2 * d.r, "flexure.width_um must be smaller than the bore (2·inner_radius)"),
         (
+            d.w >= d.t,
+            f"flexure.width_um {1e6 * d.w:g} must be thinner than the wall (outer_radius_mm − "
+            f"inner_radius_mm = {1e6 * d.t:g} µm): a flexure bends across its thin side, so "
+            "it would bend the other way",
+        ),
+        (
             d.magnets.inner_radius >= d.magnets.outer_radius,
             "magnets.inner_diameter_mm must be smaller than magnets.outer_diameter_mm",
         ),
+        *_magnet_problems(d.magnets),
         (
             d.camera_diameter >= 2 * d.magnets.inner_radius,
             "camera.diameter_mm must fit through the magnets' bore (magnets.inner_diameter_mm)",
@@ -242,6 +255,31 @@ def check_buildable(d: Design, source: str | Path) -> None:
     for failed, message in problems:
         if failed:
             raise TwinError(f"{source}: {message}")
+
+
+def _magnet_problems(m: Magnets) -> list[tuple[bool, str]]:
+    """A magnet's moment and mass against what its volume can hold (checked only once the
+    ring itself is possible)."""
+    if m.inner_radius >= m.outer_radius:
+        return []
+    volume = math.pi * (m.outer_radius**2 - m.inner_radius**2) * m.thickness
+    strongest = MAX_REMANENCE / MU_0 * volume
+    density = m.mass / volume
+    low, high = MAGNET_DENSITY
+    return [
+        (
+            m.dipole_moment > strongest,
+            f"magnets.dipole_moment_Am2 {m.dipole_moment:g} is more than a "
+            f"{1e9 * volume:.3g} mm³ magnet holds: the strongest NdFeB (B_r ≈ 1.5 T) gives "
+            f"at most {strongest:.3g} A·m² — check the moment, or the magnet's size",
+        ),
+        (
+            not low <= density <= high,
+            f"magnets.mass_g {1e3 * m.mass:g} in a {1e9 * volume:.3g} mm³ magnet is "
+            f"{density:.3g} kg/m³; magnets weigh {low:g}-{high:g} (NdFeB ~7 500) — check the "
+            "mass, or the magnet's size",
+        ),
+    ]
 
 
 def _separations(angles: tuple[float, ...]) -> list[float]:
