@@ -207,7 +207,12 @@ def test_an_address_that_is_not_a_ray_head_is_refused_in_seconds(
     assert not (tmp_path / "out").exists()
 
 
-def test_local_pool_and_ray_give_the_same_table(local_out: Path, tmp_path: Path) -> None:
+def test_local_pool_and_ray_give_the_same_table(
+    local_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A Ray this machine already runs (here named in the environment, as `ray start` does in
+    # /tmp/ray) is not joined: a local Ray of the sweep's own starts beside it.
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
     assert sweep(write_sweep(tmp_path), tmp_path / "out", "--backend", "ray", "--workers", "2") == 0
     local, ray = table(local_out), table(tmp_path / "out")
     assert [row["run"] for row in local] == RUNS and [row["status"] for row in local] == ["ok"] * 4

@@ -197,7 +197,9 @@ def _ray(address: str | None, workers: int) -> Iterator[None]:
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
     try:
         ray.init(
-            address=address,
+            # "local": a Ray of its own, not whichever this machine already runs (joining one
+            # refused our num_cpus, and would run the sweep on a cluster nobody named)
+            address="local" if address is None else address,
             num_cpus=workers if address is None else None,
             include_dashboard=False,
             log_to_driver=False,
