@@ -4,6 +4,7 @@ nothing written."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -92,6 +93,13 @@ def _nan(folder: Path) -> Path:
     return path
 
 
+def _branched(folder: Path) -> Path:
+    """The shipped artery's wall: its centreline forks, which one estimated channel is not."""
+    path = folder / "branched.stl"
+    shutil.copyfile(REPO / "assets" / "phantoms" / "artery" / "visual.stl", path)
+    return path
+
+
 @pytest.mark.parametrize(
     ("make", "args", "expected"),
     [
@@ -107,6 +115,7 @@ def _nan(folder: Path) -> Path:
         (lambda d: tube(d / "f.stl"), ["--centreline", "{beyond}"], "row 4 at (0, 0, -500)"),
         (lambda d: tube(d / "h.stl"), ["--centreline", "{unnamed}"], "give a header line"),
         (lambda d: tube(d / "s.stl"), ["--centreline", "{short}"], "row 3 has 3 values"),
+        (_branched, [], "give the lumen's centreline with --centreline"),
     ],
     ids=[
         "unreadable",
@@ -121,6 +130,7 @@ def _nan(folder: Path) -> Path:
         "centreline-beyond-the-mesh",
         "centreline-header-without-units",
         "centreline-row-missing-its-radius",
+        "branched-without-centreline",
     ],
 )
 def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args, expected):

@@ -231,6 +231,12 @@ def import_mesh(
         points, radius = estimate_centreline(mesh), None
     distance = checks.surface_distance(mesh, points)
     inside = mesh.contains(points) if mesh.is_watertight else np.zeros(len(points), bool)
+    if inside.any() and centreline is None:
+        raise TwinError(
+            f"the centreline estimated for one straight-ish channel runs into the wall at "
+            f"{int(inside.sum())} of its {len(points)} samples (a branching or curved lumen?) "
+            "— give the lumen's centreline with --centreline FILE.csv"
+        )
     if inside.any():
         raise TwinError(
             f"{int(inside.sum())} centreline samples lie inside the wall material, not in the "
