@@ -4,6 +4,8 @@ what the action, observations, reward and episode ends promise."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from absl.testing import absltest
@@ -163,7 +165,11 @@ def test_the_wall_force_above_its_limit_costs_reward() -> None:
 
 def test_a_health_failure_ends_the_episode_and_the_next_one_starts_clean(
     heart_a: NavigationEnv,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capfd: pytest.CaptureFixture[str],
 ) -> None:
+    monkeypatch.chdir(tmp_path)
     env = heart_a
     env.reset()
     for _ in range(5):
@@ -173,6 +179,8 @@ def test_a_health_failure_ends_the_episode_and_the_next_one_starts_clean(
     timestep = env.step(np.zeros(4))
     assert timestep.last() and timestep.discount == 0.0
     assert "reset the state ('badqvel')" in env.physics.failure  # MuJoCo caught it
+    # ... and said so in the failure, not on the terminal nor in the caller's folder
+    assert "WARNING" not in capfd.readouterr().out and not list(tmp_path.iterdir())
     # Its reset state is no tick of this episode: no pay for the jump back to the straight
     # tube (it paid +0.75 once), no time running back, the last tick's estimate observed.
     assert timestep.reward == 0.0 and env.physics.time() >= time
@@ -238,11 +246,17 @@ def test_the_vertical_placement_hangs_the_tube_into_the_phantom() -> None:
         ("heart", "A", {"control_hz": 30.0}, "33.3333 Hz (6 steps)"),  # 6.67 steps of 5 ms
         ("heart", "A", {"placement": "sideways"}, "placement"),
         ("heart", "A", {"time_limit_s": 0.01}, "time_limit_s"),
+        # dm_control would have run 7 steps (0.35 s) of a 0.33 s limit
+        ("heart", "A", {"time_limit_s": 0.33}, "use 0.3 or 0.35"),
+        ("heart", "", {}, "target must be one of the phantom's target names"),
+        (1, "A", {}, "phantom must be"),  # a TypeError from deep inside, once
+        # the option's name, not the scenario key it sets (stage.start_mm)
+        ("heart", "A", {"stage_start_mm": 40.0}, "retract the stage (stage_start_mm)"),
     ],
 )
 def test_bad_input_is_refused_in_one_line(
     phantom: str, target: str, options: dict[str, object], names: str
-) -> None:
+) -> None:  # phantom: a str, or a wrong type on purpose
     with pytest.raises(TwinError) as error:
         load(phantom, target, **options)
     message = str(error.value)

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
 from dm_control.rl import control
 
-from twin.envs.options import Options, navigation_scenario, parse_options
+from twin.envs.options import WHERE, Options, navigation_scenario, parse_options
 from twin.envs.physics import ActionDriver, LoopPhysics
 from twin.envs.task import NavigationTask
+from twin.errors import TwinError
 from twin.loop import SimLoop
 from twin.model.mjcf import mount_rotation
 from twin.navigation.steering import Actuation, Steering
@@ -53,13 +55,36 @@ def load(phantom: str, target: str, **options: Any) -> NavigationEnv:
     """The task of steering to `target` of `phantom` (a shipped phantom's name or a phantom
     folder); bad input (an unknown phantom, target or option) raises `TwinError`, one line."""
     o = parse_options(options)
-    scenario = navigation_scenario(phantom, target, o)
-    parts = build_parts(scenario)
-    (route,) = routes_of(parts, scenario)
+    try:
+        scenario = navigation_scenario(phantom, target, o)
+        parts = build_parts(scenario)
+        (route,) = routes_of(parts, scenario)
+    except TwinError as error:
+        raise TwinError(_as_options(str(error))) from None
     driver = ActionDriver(_actuation(parts, scenario, o), HOLD)
     # one sample kept: the env observes the loop's decisions, not its record
     loop: SimLoop = build_navigation(parts, scenario, controller=driver, keep_samples=1)
     return NavigationEnv(LoopPhysics(loop, driver, parts, scenario), NavigationTask(route, o), o)
+
+
+# The scenario keys `navigation_scenario` sets from options, by the options' names: an error
+# found in the scenario names what the caller passed.
+OPTION_OF_KEY = {
+    "stage.start_mm": "stage_start_mm",
+    "stage.max_speed_mm_per_s": "max_stage_speed_mm_per_s",
+    "control.field_mT": "autopilot_field_mT",
+    "control.reached_mm": "reached_mm",
+    "control.reached_hold_s": "reached_hold_s",
+    "contact.force_limit_N": "force_limit_N",
+    "rates.control_hz": "control_hz",
+    "duration_s": "time_limit_s",
+}
+
+
+def _as_options(message: str) -> str:
+    for key, option in OPTION_OF_KEY.items():
+        message = re.sub(rf"(?<![\w.]){re.escape(key)}(?![\w.])", option, message)
+    return message if message.startswith(WHERE) else f"{WHERE}: {message}"
 
 
 def _actuation(parts: Parts, scenario: Scenario, o: Options) -> Actuation:

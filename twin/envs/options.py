@@ -88,10 +88,19 @@ class Options(BaseModel):
                 f"control_hz = {self.control_hz:g} Hz is not a whole number of "
                 f"{1e3 / physics_hz:g} ms physics steps — use {rates}"
             )
-        if self.time_limit_s * self.control_hz < 1:
+        periods = self.time_limit_s * physics_hz / round(steps)  # time limit / control period
+        if periods < 1:
             raise ValueError(
                 f"time_limit_s ({self.time_limit_s:g}) is shorter than one control period "
                 f"(1 / control_hz = {1 / self.control_hz:g} s)"
+            )
+        if abs(periods - round(periods)) > 1e-6 * periods:
+            # dm_control would run to the next whole period past it: the episode outlasts it
+            period = round(steps) / physics_hz
+            whole = sorted({math.floor(periods) * period, math.ceil(periods) * period})
+            raise ValueError(
+                f"time_limit_s = {self.time_limit_s:g} s is not a whole number of "
+                f"{period:g} s control periods — use {' or '.join(f'{t:.6g}' for t in whole)}"
             )
         return self
 
@@ -123,6 +132,12 @@ def navigation_scenario(phantom: str, target: str, options: Options) -> Scenario
     """The navigation scenario of one target: the phantom (a shipped one by name, or a
     phantom folder by path) at the rig's placement, the stage, the fibre and load cell, and
     the tip camera when images are on."""
+    for name, value, kind in (
+        ("phantom", phantom, "a shipped phantom's name or a phantom folder"),
+        ("target", target, "one of the phantom's target names"),
+    ):
+        if not isinstance(value, str | Path) or not str(value):
+            raise TwinError(f"{WHERE}: {name} must be {kind}, got {value!r}")
     source = {"path": phantom} if Path(phantom).is_dir() else {"name": phantom}
     rig: dict[str, Any] = (
         {"rig": "feasibility"}

@@ -10,6 +10,10 @@ answers there — no lag between what the agent saw and when its action takes ef
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
+import mujoco
 from dm_control.rl import control
 
 from twin.loop import Command, Decision, Estimate, SimLoop
@@ -93,7 +97,8 @@ class LoopPhysics(control.Physics):
             raise control.PhysicsError(self.failure)
 
     def _advance(self) -> None:
-        decision = self.loop.run_to_decision()
+        with _counted_not_printed():
+            decision = self.loop.run_to_decision()
         health = self.loop.health
         if decision is None:
             self.failure = health.stopped or "the loop stopped"
@@ -106,3 +111,20 @@ class LoopPhysics(control.Physics):
             )
         elif health.past_stop_ticks:  # the flexure model does not hold there (`plant.PAST_STOP`)
             self.failure = f"flexures went past their stops before t = {self.loop.time:.3f} s"
+
+
+@contextlib.contextmanager
+def _counted_not_printed() -> Iterator[None]:
+    """MuJoCo's own warning handler prints each warning and appends it to MUJOCO_LOG.TXT in
+    the caller's working folder; the loop's health counts them all the same, and the episode
+    ends on one (`LoopPhysics.failure`)."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_quiet)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _quiet(message: str) -> None:
+    pass
