@@ -50,7 +50,10 @@ def test_cli_json_has_the_documented_keys() -> None:
         assert isinstance(report[key], float)
     assert set(report["stiffness_Nm_per_rad"]) == {"primary", "auxiliary", "torsion"}
     assert report["mass_g"] == pytest.approx(2.097, abs=0.01)
-    assert report["load_capacity_bending_N"].startswith("not computed")
+    # a figure the report cannot give is null, not a string in a number's place; why, beside it
+    assert report["load_capacity_bending_N"] is None
+    assert report["not_computed"]["load_capacity_bending_N"].startswith("not computed")
+    assert report["stiffness_of"].startswith("one flexure pair")
     assert report["warnings"] == []
 
 
@@ -115,6 +118,13 @@ def test_bad_design_is_one_line_exit_two(tmp_path, key: str, value: str, expecte
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and expected in lines[0], out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_a_shipped_name_beside_a_folder_of_that_name_is_the_shipped_design(tmp_path) -> None:
+    (tmp_path / "long").mkdir()  # it read "design file long is not a regular file"
+    out = subprocess.run([*TWIN, "design", "long"], capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("design long: L = 70 mm")
 
 
 def test_unknown_key_and_missing_file(tmp_path) -> None:

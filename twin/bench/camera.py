@@ -24,7 +24,8 @@ The `tip (viewer panel, …)` rows count the images the viewer's panel shows per
 the frames the camera made and the sim's real-time factor (goal ≥ 25 images/s).
 
 The `stereo` row times one frame of `twin/sensors/stereo.py`'s rendered stereo pair (two
-480×360 segmentation renders, segmentation, fits and triangulation) on the rig it is for, the
+segmentation renders at the size its `width` and `height` say, segmentation, fits and
+triangulation) on the rig it is for, the
 long tube hanging straight; its `rate_hz` is the most it can run at (goal ≥ 30 Hz). Without
 that module the row's figures are null.
 """

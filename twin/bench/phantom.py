@@ -296,8 +296,8 @@ def run(as_json: bool) -> None:
                     "step_us": result.step_us,
                     "contacts_mean": result.contacts_mean,
                     "max_penetration_mm": result.depth * 1e3,
-                    "lumen_excess_mm": (
-                        result.worst_excess * 1e3 if math.isfinite(result.worst_excess) else 0.0
+                    "lumen_excess_mm": (  # null without a phantom: no lumen to leave
+                        result.worst_excess * 1e3 if math.isfinite(result.worst_excess) else None
                     ),
                     "cost_vs_free": 1.0 if free is None else result.step_us / free,
                 }

@@ -8,6 +8,8 @@ The long tube, spherical fidelity (126 DoF), 3 magnets, in uniform fields:
   primary is off its stop, "sits on the stop" where it is on one), with the same analytic
   Eq. 10 residual inside; cold from the straight tube and warm from the previous solution.
 Goals: warm ≤ 1 ms, cold ≤ 10 ms, ≥ 20× faster than the baseline.
+
+`x_cold`, `x_warm`: how many times faster than the baseline the solve is, cold and warm.
 """
 
 from __future__ import annotations

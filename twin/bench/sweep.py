@@ -7,7 +7,7 @@ run serially in this process, on the local pool with 2 workers and on a local Ra
     runs_per_min        runs / wall_s
     speedup_vs_serial   serial wall_s / this wall_s (goal: the pool ≥ 1.7× on 2 cores)
     overhead_per_run_s  (wall_s − the pool's wall_s) / runs: for Ray, its cost per run beyond
-                        the pool's, its start included (goal ≤ 0.5 s)
+                        the pool's, its start included (goal ≤ 0.5 s); null for serial
     load_1min           the machine's load average as the backend started: other work on
                         the cores slows the parallel backends most
 
@@ -72,7 +72,8 @@ def run(as_json: bool) -> None:
             "wall_s": wall,
             "runs_per_min": 60 * runs / wall,
             "speedup_vs_serial": walls["serial"] / wall,
-            "overhead_per_run_s": (wall - walls["pool"]) / runs,
+            # beyond the pool's: for the pool itself 0, for the serial baseline no overhead
+            "overhead_per_run_s": None if name == "serial" else (wall - walls["pool"]) / runs,
             "load_1min": loads[name],
         }
         for name, wall in walls.items()

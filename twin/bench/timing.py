@@ -49,6 +49,8 @@ def emit(title: str, rows: list[dict[str, Any]], as_json: bool) -> None:
 
 
 def _cell(value: Any) -> str:
+    if value is None:  # a figure that does not apply to the row (null in --json)
+        return "-"
     if isinstance(value, float):
         return f"{value:.4g}"
     return str(value)

@@ -35,6 +35,7 @@ def design_report(d: Design) -> dict[str, Any]:
         "design": d.name,
         "length_mm": d.L * 1e3,
         "segments": d.N,
+        "stiffness_of": "one flexure pair (two plates in parallel)",
         "stiffness_Nm_per_rad": {
             "primary": m.K_primary,
             "auxiliary": m.K_auxiliary,
@@ -52,8 +53,12 @@ def design_report(d: Design) -> dict[str, Any]:
         "tube_mass_g": m.tube_mass * 1e3,
         "magnets_mass_g": m.magnets_mass * 1e3,
         "magnet_count": d.magnets.count,
-        "load_capacity_bending_N": NOT_COMPUTED,
-        "load_capacity_extension_N": NOT_COMPUTED,
+        "load_capacity_bending_N": None,  # numbers or null in --json: why in not_computed
+        "load_capacity_extension_N": None,
+        "not_computed": {
+            "load_capacity_bending_N": NOT_COMPUTED,
+            "load_capacity_extension_N": NOT_COMPUTED,
+        },
         "assumptions": [
             "θ_i^max: rotation about the flexure centre on the tube axis; the outer wall at the "
             "cut edge (|OA| = sqrt(R² + (l/2)²)) closes the cut width w_c (Fig. 1d)",
@@ -85,7 +90,7 @@ def format_report(report: dict[str, Any]) -> str:
     lines = [
         f"design {report['design']}: L = {report['length_mm']:g} mm, N = {report['segments']}",
         f"  stiffness (Eq. 6)      primary {k['primary']:.4g}  auxiliary {k['auxiliary']:.4g}"
-        f"  torsion {k['torsion']:.4g} N·m/rad",
+        f"  torsion {k['torsion']:.4g} N·m/rad, of {report['stiffness_of']}",
         f"  θ_i^max (Fig. 1d)      {report['theta_i_max_deg']:.4f}°",
         f"  θ^max one series (1)   {report['theta_max_one_series_deg']:.2f}°",
         f"  max deflection         {report['max_deflection_deg']:.2f}°"

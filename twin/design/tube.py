@@ -154,7 +154,7 @@ class Design:
 def load_design(name_or_file: str | Path) -> Design:
     """Load a shipped design by name (`long`, `short`, `combined`) or a design file by path."""
     path = Path(name_or_file)
-    if not path.suffix and not path.exists():
+    if not path.suffix and not path.is_file():  # a folder named `long` is not a design file
         path = DESIGNS / f"{name_or_file}.toml"
         if not path.exists():
             shipped = ", ".join(sorted(p.stem for p in DESIGNS.glob("*.toml")))
