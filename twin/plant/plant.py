@@ -87,6 +87,7 @@ class Plant:
         self.model = model
         self.data = mujoco.MjData(self.model)
         self.current_limits = np.asarray(current_limits, dtype=float)  # A, each pair's amplifier
+        self._limits = self.current_limits.tolist()
         self.currents = np.zeros(3)
         self.stage = stage
         self.stage_target = stage.start
@@ -148,9 +149,13 @@ class Plant:
     def set_currents(self, currents: np.ndarray) -> bool:
         """Drive the coils; an amplifier asked for more than its limit gives its limit, as the
         rig's do. True if one was."""
-        asked = np.asarray(currents, dtype=float)
+        asked = np.array(currents, dtype=float)  # a copy: the caller may reuse its array
+        # Python floats: this runs every control tick, and numpy's clip costs ~4 µs
+        if all(abs(a) <= limit for a, limit in zip(asked.tolist(), self._limits, strict=True)):
+            self.currents = asked
+            return False
         self.currents = np.clip(asked, -self.current_limits, self.current_limits)
-        return bool((np.abs(asked) > self.current_limits).any())
+        return True
 
     def set_stage_target(self, position: float) -> None:
         """Where the stage should go (m); it gets there at its drive's speed limit."""
@@ -258,8 +263,9 @@ class Plant:
         """The check MuJoCo reset the state by (time runs back), if it did since the last
         reset: it does so on its own after a non-finite or huge position, velocity or
         acceleration (`badqpos`, `badqvel`, `badqacc`)."""
+        warning = self.data.warning
         for check in _RESET_CHECKS:
-            if self.data.warning[check].number:
+            if warning[check].number:
                 return WARNINGS[check]
         return None
 
