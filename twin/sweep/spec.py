@@ -39,7 +39,7 @@ DottedKey = Annotated[str, Field(max_length=200)]  # checked by `_dotted`, with 
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]
 MAX_RUNS = 100_000
 # A sweep of more runs than this per worker checks them in a process pool: its workers take
-# ~2 s to start, one closed-loop run's check ~0.4 s (a 200-run sweep's checks took 76 s).
+# ~2 s to start, one closed-loop run's check ~0.25 s (a 200-run sweep: 50 s alone, 27 s on 2).
 POOLED_CHECKS = 8
 
 
