@@ -225,6 +225,10 @@ def test_image_observations_are_the_tip_cameras_frames() -> None:
         assert np.abs(image.astype(int) - first).mean() > 10
     finally:
         env.close()
+    # closed, its camera's GL context is gone: stepping it failed on an AssertionError deep
+    # in the renderer ("initialize() first")
+    with pytest.raises(RuntimeError, match="closed"):
+        env.step(np.zeros(4))
 
 
 def test_the_vertical_placement_hangs_the_tube_into_the_phantom() -> None:

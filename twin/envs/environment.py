@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 from dm_control.rl import control
+from dm_env import TimeStep
 
 from twin.envs.options import WHERE, Options, navigation_scenario, parse_options
 from twin.envs.physics import ActionDriver, LoopPhysics
@@ -35,6 +36,19 @@ class NavigationEnv(control.Environment):
             control_timestep=physics.loop.control_period,
         )
         self.options = options
+        self._closed = False
+
+    def reset(self) -> TimeStep:
+        self._check_open()
+        return super().reset()
+
+    def step(self, action: Any) -> TimeStep:
+        self._check_open()
+        return super().step(action)
+
+    def _check_open(self) -> None:
+        if self._closed:  # the tip camera's GL context is gone: it failed deep in the renderer
+            raise RuntimeError("this environment is closed — load() a new one")
 
     @property
     def physics(self) -> LoopPhysics:
@@ -45,6 +59,7 @@ class NavigationEnv(control.Environment):
         return self._task
 
     def close(self) -> None:
+        self._closed = True
         for camera in self.physics.parts.cameras:
             close = getattr(camera, "close", None)
             if close is not None:
