@@ -205,6 +205,19 @@ def test_a_field_the_coils_cannot_make_is_observed_as_made_and_saturated() -> No
     assert env.physics.loop.health.as_dict()["saturated_fraction"] > 0.4  # the run's record
 
 
+@pytest.mark.parametrize(("control_hz", "time_limit_s"), [(50.0, 0.14), (20.0, 1.0)])
+def test_an_episode_lasts_its_time_limit_in_whole_periods(
+    control_hz: float, time_limit_s: float
+) -> None:
+    # 0.14 s / 0.02 s is 7.000000000000001 in floats: dm_control ran an 8th step
+    env = load("heart", "A", control_hz=control_hz, time_limit_s=time_limit_s)
+    timestep, steps = env.reset(), 0
+    while not timestep.last():
+        timestep, steps = env.step(np.zeros(4)), steps + 1
+    assert steps == round(control_hz * time_limit_s) and timestep.discount == 1.0
+    assert env.physics.time() == pytest.approx(time_limit_s)
+
+
 def test_image_observations_are_the_tip_cameras_frames() -> None:
     env = load("heart", "A", images=True, image_px=32, time_limit_s=3.0)
     try:

@@ -79,6 +79,17 @@ def test_currents_past_the_amplifiers_limits_are_clipped_and_reported() -> None:
     assert any("saturated" in problem for problem in health["problems"])
 
 
+@pytest.mark.parametrize("currents", [[np.nan, 0.0, 0.0], [1.0, 2.0]])
+def test_currents_that_are_not_three_finite_numbers_are_refused_in_one_line(currents) -> None:
+    # NaN passed as "saturated"; two currents failed on a bare zip() ValueError
+    loop = build_loop(hanging_tube())
+    loop.controller = _HoldCurrents(currents)
+    loop.reset()
+    with pytest.raises(TwinError, match="coil currents must be 3 finite numbers") as error:
+        loop.run(0.5)
+    assert "\n" not in str(error.value)
+
+
 def test_a_run_without_samples_is_not_ok() -> None:
     loop = build_loop(hanging_tube())
     health = loop.health.as_dict()  # reset, nothing run

@@ -5,6 +5,7 @@ boundary, `twin.cli.run_cli`, on the local pool and on a local Ray."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import http.server
 import math
@@ -19,8 +20,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from twin.cli import run_cli
+from twin.errors import TwinError
 from twin.paths import SCENARIOS
 from twin.scenario.schema import fingerprint
+from twin.sweep import backends, spec
 from twin.sweep import run as sweep_run
 from twin.sweep.backends import TEST_HOOK, Task
 from twin.sweep.results import TIMING
@@ -116,15 +119,26 @@ def test_a_bad_combination_refuses_the_sweep_in_one_line_and_writes_nothing(
 
 
 def test_a_large_sweep_is_checked_in_a_pool_and_refused_by_its_first_bad_run(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # 18 runs on 2 workers: checked in a process pool (spec.POOLED_CHECKS); 9-17 cannot be
     # built (the coils cannot make 900 mT), and the first of them in the plan is named.
     text = 'scenario = "vertical_square_10mT.toml"\n[grid]\n"control.B_max_mT" = [10, 900]\n'
     text += f"duration_s = {list(range(4, 13))}\n"
     path = write_sweep(tmp_path, text, "large")
+    pools = []
+    pool = spec.process_pool
+
+    @contextlib.contextmanager
+    def counted(workers: int) -> Iterator[object]:
+        pools.append(workers)
+        with pool(workers) as opened:
+            yield opened
+
+    monkeypatch.setattr(spec, "process_pool", counted)
     capsys.readouterr()
     assert sweep(path, tmp_path / "out", "--workers", "2") == 2
+    assert pools == [2]
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "run large-9 (control.B_max_mT=900" in err, err
     assert not (tmp_path / "out").exists()
@@ -205,6 +219,16 @@ def test_an_address_that_is_not_a_ray_head_is_refused_in_seconds(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and pattern in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_host_that_never_answers_cannot_be_reached(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a connect that times out (a firewalled host) read as "answers, but not as Ray does"
+    def silent(*args: object, **kwargs: object) -> None:
+        raise TimeoutError("timed out")
+
+    monkeypatch.setattr(backends.socket, "create_connection", silent)
+    with pytest.raises(TwinError, match=r"cannot reach the Ray cluster at 10\.255\.255\.1:6379"):
+        backends._check_reachable("10.255.255.1:6379")
 
 
 def test_local_pool_and_ray_give_the_same_table(

@@ -21,11 +21,12 @@ OUT = REPO / "docs" / "long_tube.png"
 if __name__ == "__main__":
     field = load_calibration()
     chain = build_chain(load_design("long"))
-    plant = Plant(build_spec(chain, "long").compile(), chain, field)
+    limits = load_coils().current_limits
+    plant = Plant(build_spec(chain, "long").compile(), chain, field, limits)
     angle = math.radians(60)
     wanted = 15e-3 * np.array([math.sin(angle), 0.0, -math.cos(angle)])
     tip = plant.state().magnet_positions[0]
-    plant.set_currents(currents_for_field(field, wanted, tip, load_coils().current_limits).currents)
+    plant.set_currents(currents_for_field(field, wanted, tip, limits).currents)
     for _ in range(round(4.0 / plant.timestep)):
         plant.step()
     model = plant.model

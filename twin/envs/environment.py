@@ -29,11 +29,13 @@ class NavigationEnv(control.Environment):
     `close` that frees the tip camera's GL context."""
 
     def __init__(self, physics: LoopPhysics, task: NavigationTask, options: Options) -> None:
+        period = physics.loop.control_period
+        # dm_control ends an episode once its step count reaches time_limit / period, which
+        # rounding can put a hair above the whole number (0.14 s at 50 Hz: 7.000000000000001,
+        # run 8 steps): half a period less ends it on the whole number of periods exactly.
+        periods = round(options.time_limit_s / period)  # whole: `Options` checks it
         super().__init__(
-            physics,
-            task,
-            time_limit=options.time_limit_s,
-            control_timestep=physics.loop.control_period,
+            physics, task, time_limit=(periods - 0.5) * period, control_timestep=period
         )
         self.options = options
         self._closed = False

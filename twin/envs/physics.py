@@ -83,7 +83,8 @@ class LoopPhysics(control.Physics):
         return self.loop.plant.timestep
 
     def reset(self) -> None:
-        self.loop.reset()
+        with _counted_not_printed():  # the plant's settle steps MuJoCo, too
+            self.loop.reset()
         self._decision = None
         self.failure = ""
 

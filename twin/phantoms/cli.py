@@ -15,7 +15,7 @@ import numpy as np
 import trimesh
 import typer
 
-from twin.datafile import MAX_BYTES, read_number_table
+from twin.datafile import read_number_table
 from twin.errors import TwinError
 from twin.field import load_coils
 from twin.phantoms import checks, decompose
@@ -64,6 +64,7 @@ def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
 
 CENTRELINE_COLUMNS = ["x_mm", "y_mm", "z_mm", "radius_mm", "branch"]
 MAX_CENTRELINE_ROWS = 100_000
+MAX_CENTRELINE_BYTES = 8 << 20  # room for those rows at ~80 bytes each
 
 
 def read_centreline(
@@ -80,7 +81,7 @@ def read_centreline(
             )
 
     table, _ = read_number_table(
-        path, "centreline", MAX_BYTES, MAX_CENTRELINE_ROWS, "centreline sample", columns
+        path, "centreline", MAX_CENTRELINE_BYTES, MAX_CENTRELINE_ROWS, "centreline sample", columns
     )
     rows, lines = table.values, table.lines
     if len(rows) < 2:

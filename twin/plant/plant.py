@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from twin.errors import TwinError
 from twin.field import FieldSource, check_moments
 from twin.field.wrench import apply_kernel
 from twin.model import names
@@ -150,8 +151,14 @@ class Plant:
         """Drive the coils; an amplifier asked for more than its limit gives its limit, as the
         rig's do. True if one was."""
         asked = np.array(currents, dtype=float)  # a copy: the caller may reuse its array
+        values = asked.tolist()
+        if asked.shape != (3,) or not all(map(math.isfinite, values)):
+            raise TwinError(
+                f"coil currents must be 3 finite numbers (A, one a coil pair), got {values} — "
+                "check the controller's Command"
+            )
         # Python floats: this runs every control tick, and numpy's clip costs ~4 µs
-        if all(abs(a) <= limit for a, limit in zip(asked.tolist(), self._limits, strict=True)):
+        if all(abs(a) <= limit for a, limit in zip(values, self._limits, strict=True)):
             self.currents = asked
             return False
         self.currents = np.clip(asked, -self.current_limits, self.current_limits)

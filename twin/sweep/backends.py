@@ -230,18 +230,20 @@ def _check_reachable(address: str) -> None:
             f"--address {address!r}: give HOST:PORT, ray://HOST:PORT or auto (a running Ray here)"
         )
     try:
-        with socket.create_connection((host.strip("[]"), int(port)), REACH_TIMEOUT) as link:
-            link.sendall(HTTP2_HELLO)
-            reply = b""
-            while len(reply) < 9 and (more := link.recv(9 - len(reply))):
-                reply += more
-    except TimeoutError:
-        reply = b""
-    except OSError as error:
+        link = socket.create_connection((host.strip("[]"), int(port)), REACH_TIMEOUT)
+    except OSError as error:  # refused, unknown host, or no answer (TimeoutError) at all
         raise TwinError(
             f"cannot reach the Ray cluster at {address}: {error.strerror or error} — check "
             "--address, or leave it out for a local Ray"
         ) from None
+    reply = b""
+    with link:
+        try:
+            link.sendall(HTTP2_HELLO)
+            while len(reply) < 9 and (more := link.recv(9 - len(reply))):
+                reply += more
+        except OSError:  # it took the connection, then said nothing (timed out) or hung up
+            pass
     if len(reply) < 9 or reply[3] != HTTP2_SETTINGS:
         raise TwinError(
             f"--address {address} answers, but not as Ray does (no gRPC there) — check the "
