@@ -9,7 +9,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import TimeStep
 
-from twin.envs.options import WHERE, Options, navigation_scenario, parse_options
+from twin.envs.options import OPTION_OF_KEY, WHERE, Options, navigation_scenario, parse_options
 from twin.envs.physics import ActionDriver, LoopPhysics
 from twin.envs.task import NavigationTask
 from twin.errors import TwinError
@@ -33,9 +33,11 @@ class NavigationEnv(control.Environment):
         # dm_control ends an episode once its step count reaches time_limit / period, which
         # rounding can put a hair above the whole number (0.14 s at 50 Hz: 7.000000000000001,
         # run 8 steps): half a period less ends it on the whole number of periods exactly.
-        periods = round(options.time_limit_s / period)  # whole: `Options` checks it
         super().__init__(
-            physics, task, time_limit=(periods - 0.5) * period, control_timestep=period
+            physics,
+            task,
+            time_limit=(options.episode_periods - 0.5) * period,
+            control_timestep=period,
         )
         self.options = options
         self._closed = False
@@ -82,20 +84,6 @@ def load(phantom: str, target: str, **options: Any) -> NavigationEnv:
     # one sample kept: the env observes the loop's decisions, not its record
     loop: SimLoop = build_navigation(parts, scenario, controller=driver, keep_samples=1)
     return NavigationEnv(LoopPhysics(loop, driver, parts, scenario), NavigationTask(route, o), o)
-
-
-# The scenario keys `navigation_scenario` sets from options, by the options' names: an error
-# found in the scenario names what the caller passed.
-OPTION_OF_KEY = {
-    "stage.start_mm": "stage_start_mm",
-    "stage.max_speed_mm_per_s": "max_stage_speed_mm_per_s",
-    "control.field_mT": "autopilot_field_mT",
-    "control.reached_mm": "reached_mm",
-    "control.reached_hold_s": "reached_hold_s",
-    "contact.force_limit_N": "force_limit_N",
-    "rates.control_hz": "control_hz",
-    "duration_s": "time_limit_s",
-}
 
 
 def _as_options(message: str) -> str:

@@ -33,6 +33,19 @@ LUMEN_FUSION = {
 AUTOPILOT_FIELD_MT = {"horizontal": 50.0, "vertical": 30.0}
 
 
+# The scenario keys options set as they are, by dotted key: `navigation_scenario` fills them
+# from here, and `load` names an error in one of them by the option the caller passed.
+OPTION_OF_KEY = {
+    "duration_s": "time_limit_s",
+    "rates.control_hz": "control_hz",
+    "control.reached_mm": "reached_mm",
+    "control.reached_hold_s": "reached_hold_s",
+    "stage.start_mm": "stage_start_mm",
+    "stage.max_speed_mm_per_s": "max_stage_speed_mm_per_s",
+    "contact.force_limit_N": "force_limit_N",
+}
+
+
 class Options(BaseModel):
     """`twin.envs.load`'s keyword options (defaults: the shipped navigation scenarios')."""
 
@@ -88,7 +101,8 @@ class Options(BaseModel):
                 f"control_hz = {self.control_hz:g} Hz is not a whole number of "
                 f"{1e3 / physics_hz:g} ms physics steps — use {rates}"
             )
-        periods = self.time_limit_s * physics_hz / round(steps)  # time limit / control period
+        period = self.control_period
+        periods = self.time_limit_s / period
         if periods < 1:
             raise ValueError(
                 f"time_limit_s ({self.time_limit_s:g}) is shorter than one control period "
@@ -96,13 +110,23 @@ class Options(BaseModel):
             )
         if abs(periods - round(periods)) > 1e-6 * periods:
             # dm_control would run to the next whole period past it: the episode outlasts it
-            period = round(steps) / physics_hz
             whole = sorted({math.floor(periods) * period, math.ceil(periods) * period})
             raise ValueError(
                 f"time_limit_s = {self.time_limit_s:g} s is not a whole number of "
                 f"{period:g} s control periods — use {' or '.join(f'{t:.6g}' for t in whole)}"
             )
         return self
+
+    @property
+    def control_period(self) -> float:
+        """s: the whole number of physics steps nearest 1 / control_hz (checked to be it)."""
+        timestep = ModelOptions().timestep
+        return max(1, round(1 / (self.control_hz * timestep))) * timestep
+
+    @property
+    def episode_periods(self) -> int:
+        """Control periods in an episode (checked to be whole)."""
+        return round(self.time_limit_s / self.control_period)
 
     @property
     def max_field(self) -> float:
@@ -149,24 +173,19 @@ def navigation_scenario(phantom: str, target: str, options: Options) -> Scenario
         "name": "env",
         "description": f"dm_env task: {phantom} to {target}",
         "fidelity": options.fidelity,
-        "duration_s": options.time_limit_s,
-        "rates": {"control_hz": options.control_hz},
         "mismatch": {"seed": options.seed},
         "control": {
             "kind": "navigation",
             "targets": [target],
             "field_mT": options.autopilot_field_mT or AUTOPILOT_FIELD_MT[options.placement],
-            "reached_mm": options.reached_mm,
-            "reached_hold_s": options.reached_hold_s,
         },
-        "stage": {
-            "start_mm": options.stage_start_mm,
-            "max_speed_mm_per_s": options.max_stage_speed_mm_per_s,
-        },
+        "stage": {},
         "phantom": [{**source, "placement": options.placement}],
-        "contact": {"force_limit_N": options.force_limit_N},
         "fusion": LUMEN_FUSION,
     }
+    for key, option in OPTION_OF_KEY.items():
+        section, _, name = key.rpartition(".")
+        (data.setdefault(section, {}) if section else data)[name] = getattr(options, option)
     if options.images:
         px = options.image_px
         data["tip_camera"] = {

@@ -10,14 +10,11 @@ answers there — no lag between what the agent saw and when its action takes ef
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
-
-import mujoco
 from dm_control.rl import control
 
 from twin.loop import Command, Decision, Estimate, SimLoop
 from twin.navigation.steering import Actuation, Steering
+from twin.plant.plant import warnings_counted_not_printed
 from twin.scenario.parts import Parts
 from twin.scenario.schema import Scenario
 
@@ -83,7 +80,7 @@ class LoopPhysics(control.Physics):
         return self.loop.plant.timestep
 
     def reset(self) -> None:
-        with _counted_not_printed():  # the plant's settle steps MuJoCo, too
+        with warnings_counted_not_printed():  # the plant's settle steps MuJoCo, too
             self.loop.reset()
         self._decision = None
         self.failure = ""
@@ -98,7 +95,7 @@ class LoopPhysics(control.Physics):
             raise control.PhysicsError(self.failure)
 
     def _advance(self) -> None:
-        with _counted_not_printed():
+        with warnings_counted_not_printed():
             decision = self.loop.run_to_decision()
         health = self.loop.health
         if decision is None:
@@ -112,20 +109,3 @@ class LoopPhysics(control.Physics):
             )
         elif health.past_stop_ticks:  # the flexure model does not hold there (`plant.PAST_STOP`)
             self.failure = f"flexures went past their stops before t = {self.loop.time:.3f} s"
-
-
-@contextlib.contextmanager
-def _counted_not_printed() -> Iterator[None]:
-    """MuJoCo's own warning handler prints each warning and appends it to MUJOCO_LOG.TXT in
-    the caller's working folder; the loop's health counts them all the same, and the episode
-    ends on one (`LoopPhysics.failure`)."""
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(_quiet)
-    try:
-        yield
-    finally:
-        mujoco.set_mju_user_warning(previous)
-
-
-def _quiet(message: str) -> None:
-    pass

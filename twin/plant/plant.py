@@ -3,7 +3,9 @@ the magnets' current poses and applied as a wrench (τ = μ × B, F = (μ·∇)B
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import mujoco
@@ -316,3 +318,21 @@ def _sensor_slices(model: mujoco.MjModel) -> tuple[slice | None, slice | None]:
         start = int(sensor.adr[0])
         found.append(slice(start, start + int(sensor.dim[0])))
     return found[0], found[1]
+
+
+@contextlib.contextmanager
+def warnings_counted_not_printed() -> Iterator[None]:
+    """MuJoCo's own warning handler prints each warning and appends it to MUJOCO_LOG.TXT in
+    the working folder; the plant counts them all the same (`Plant.warnings`), and the run's
+    health reports them. Where nothing holds them for a user (a sweep's worker, a dm_env
+    step), they are left to be counted, not printed."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_counted)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _counted(message: str) -> None:
+    pass

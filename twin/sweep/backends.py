@@ -23,10 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-import mujoco
-
 from twin import atomic
 from twin.errors import TwinError
+from twin.plant.plant import warnings_counted_not_printed
 from twin.scenario.build import build_loop
 from twin.scenario.run import Prepared, run_prepared
 from twin.sweep.pool import one_thread_each, process_pool
@@ -47,22 +46,17 @@ class Task:
 
 
 def execute(task: Task) -> Row:
-    """One run, in a worker: its folder written by `twin run`'s machinery, its row returned."""
-    # MuJoCo's default handler prints raw lines mid-sweep and appends to a MUJOCO_LOG.TXT in
-    # the user's folder; the run's health counts its warnings, and its row says so.
-    mujoco.set_mju_user_warning(_counted_in_health)
+    """One run, in a worker: its folder written by `twin run`'s machinery, its row returned
+    (MuJoCo's warnings counted in its health, not printed mid-sweep)."""
     start = time.perf_counter()
     try:
-        _test_hook(task)
-        prepared = Prepared(task.source, task.run.scenario, build_loop(task.run.scenario))
-        result = run_prepared(prepared, task.out, progress=False)
+        with warnings_counted_not_printed():
+            _test_hook(task)
+            prepared = Prepared(task.source, task.run.scenario, build_loop(task.run.scenario))
+            result = run_prepared(prepared, task.out, progress=False)
     except Exception as error:  # a run that fails costs only itself: its row says why
         return failed_row(task.run, "failed", _reason(error), time.perf_counter() - start)
     return ok_row(task.run, result.metrics, time.perf_counter() - start)
-
-
-def _counted_in_health(message: str) -> None:
-    pass
 
 
 def _reason(error: Exception) -> str:
