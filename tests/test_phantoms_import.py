@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 import trimesh
 
+from twin.bench import phantom as bench_phantom
+from twin.phantoms import checks, decompose, geometry
 from twin.phantoms.library import load_phantom
 
 REPO = Path(__file__).resolve().parent.parent
@@ -78,6 +80,97 @@ def test_a_placement_the_mesh_does_not_fit_is_left_out(tmp_path: Path) -> None:
     assert set(load_phantom(tmp_path / "phantoms" / "long").placements) == {"horizontal"}
 
 
+def vessel(folder: Path) -> tuple[Path, Path, np.ndarray, np.ndarray]:
+    """A channel like the artery's parent, as a user would export it: 50 mm long, 4 mm off
+    straight, its lumen radius tapering 6 -> 5 mm with three 0.4 mm undulations, its wall
+    1.5 mm. The mesh and its centreline (every other station) in mm, and the path and radius
+    (m) the mesh was made from."""
+    n, m = 120, 48
+    s = np.linspace(0.0, 1.0, n)
+    path = np.column_stack([50.0 * s, 4.0 * s**2, 0 * s])
+    radius = 6.0 - s + 0.4 * np.sin(6 * np.pi * s)
+    frames = geometry.frames(path)
+    phi = 2 * np.pi * np.arange(m) / m
+    around = np.cos(phi)[None, :, None] * frames[:, None, :, 1]
+    around = around + np.sin(phi)[None, :, None] * frames[:, None, :, 2]
+
+    def ring(r: np.ndarray) -> np.ndarray:
+        return (path[:, None] + r[:, None, None] * around).reshape(-1, 3)
+
+    def at(i: int, j: int) -> int:
+        return i * m + j % m
+
+    out = n * m  # the outer surface's vertices follow the inner's
+    faces = []
+    for i in range(n - 1):
+        for j in range(m):
+            a, b, c, d = at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i + 1, j)
+            faces += [
+                [out + a, out + b, out + c],
+                [out + a, out + c, out + d],
+                [a, c, b],
+                [a, d, c],
+            ]
+    for i, flip in ((0, True), (n - 1, False)):
+        for j in range(m):
+            a, b = at(i, j), at(i, j + 1)
+            ends = [[a, out + a, out + b], [a, out + b, b]]
+            faces += [f[::-1] for f in ends] if flip else ends
+    mesh = trimesh.Trimesh(np.vstack([ring(radius), ring(radius + 1.5)]), faces)
+    if mesh.volume < 0:
+        mesh.invert()
+    stl, csv = folder / "vessel.stl", folder / "vessel.csv"
+    mesh.export(stl)
+    table = np.column_stack([path, radius])[::2]
+    rows = "\n".join(",".join(f"{v:.4f}" for v in row) for row in table)
+    csv.write_text(f"x_mm,y_mm,z_mm,radius_mm\n{rows}\n")
+    return stl, csv, path * 1e-3, radius * 1e-3
+
+
+def test_rings_cut_a_curved_tapered_vessel_in_seconds(tmp_path: Path) -> None:
+    """CoACD's default hulls reach 1.14 mm into this lumen (measured: 37 s, refused); the
+    rings follow the lumen's surface to 0.1 mm and leave no gap in the wall between the
+    centreline's ends, where the tube would leak through."""
+    stl, csv, path, radius = vessel(tmp_path)
+    result = twin(
+        tmp_path, str(stl), "--name", "v", "--centreline", str(csv), "--collider", "rings"
+    )
+    assert result.returncode == 0, result.stderr
+    p = load_phantom(tmp_path / "phantoms" / "v")
+    assert p.metadata["collider"]["representation"] == "mesh_rings"
+    assert p.metadata["checks"]["worst_hull_intrusion_mm"] <= 0.12
+    assert all(h.shape == (8, 3) for h in p.hulls)  # as cheap to collide as the built-ins'
+    # none thin (the vessel runs along x): a thin piece lets the tube sink deeper
+    assert min(np.ptp(h[:, 0]) for h in p.hulls) >= 0.5 * decompose.RING_SPACING
+    # probes 0.5 mm into the wall all round, at the stations of the mesh's own path
+    frames = geometry.frames(path)
+    phi = np.linspace(0.0, 2 * np.pi, 96, endpoint=False)
+    directions = np.cos(phi)[None, :, None] * frames[:, None, :, 1]
+    directions = directions + np.sin(phi)[None, :, None] * frames[:, None, :, 2]
+    probes = path[:, None] + (radius + 0.5e-3)[:, None, None] * directions
+    # strictly between the centreline's ends: its first and last samples are stations 0, 118
+    covered = checks.inside_any(checks.hull_equations(p.hulls), probes[1:118].reshape(-1, 3))
+    assert covered.all(), f"{int((~covered).sum())} probes in the wall lie in no hull"
+
+
+@pytest.mark.parametrize("angle_deg", [-45.0, 0.0])
+def test_the_tube_stays_inside_an_imported_vessel_at_top_speed(
+    tmp_path: Path, angle_deg: float
+) -> None:
+    """The contacts tests' insertion (tests/test_contacts.py), through the imported rings."""
+    stl, csv, _, _ = vessel(tmp_path)
+    result = twin(
+        tmp_path, str(stl), "--name", "v", "--centreline", str(csv), "--collider", "rings"
+    )
+    assert result.returncode == 0, result.stderr
+    plant, part, _ = bench_phantom.scene("planar", str(tmp_path / "phantoms" / "v"), "horizontal")
+    wanted = bench_phantom.steering("horizontal", 1.1, angle=np.radians(angle_deg))
+    run = bench_phantom.insert(plant, part, 13e-3 - plant.stage.start, wanted, 2.0)
+    assert plant.state().tip_position[0] > part.position[0] + 30e-3  # 30 mm in, at least
+    assert -np.inf < run.worst_excess <= 0.0  # every segment in the lumen
+    assert plant.worst_wall_depth <= 0.5e-3 and run.self_contacts == 0
+
+
 def _open_box(path: Path) -> Path:
     box = trimesh.creation.box(extents=(10, 10, 10))
     trimesh.Trimesh(box.vertices, box.faces[2:]).export(path)  # one side missing
@@ -116,6 +209,7 @@ def _branched(folder: Path) -> Path:
         (lambda d: tube(d / "h.stl"), ["--centreline", "{unnamed}"], "give a header line"),
         (lambda d: tube(d / "s.stl"), ["--centreline", "{short}"], "row 3 has 3 values"),
         (_branched, [], "give the lumen's centreline with --centreline"),
+        (lambda d: tube(d / "o.stl"), ["--centreline", "{beside}", "--collider", "rings"], "never"),
     ],
     ids=[
         "unreadable",
@@ -131,6 +225,7 @@ def _branched(folder: Path) -> Path:
         "centreline-header-without-units",
         "centreline-row-missing-its-radius",
         "branched-without-centreline",
+        "rings-around-a-centreline-beside-the-lumen",
     ],
 )
 def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args, expected):
@@ -141,6 +236,7 @@ def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args,
         "beyond": "x_mm,y_mm,z_mm\n# entry first\n0,0,14\n0,0,-500",
         "unnamed": "x,y,z\n0,0,14\n0,0,-14",
         "short": "x_mm,y_mm,z_mm,radius_mm\n0,0,14,4\n0,0,-14",
+        "beside": "x_mm,y_mm,z_mm\n7,0,14\n7,0,-14",  # outside the 5.5 mm outer wall
     }
     for name, text in centrelines.items():
         (tmp_path / f"{name}.csv").write_text(f"{text}\n")

@@ -21,7 +21,6 @@ from twin.phantoms.geometry import wall_solid as build_wall
 
 mm = 1e-3
 SAMPLE_SPACING = 0.5 * mm  # centreline samples
-RING_SPACING = 2.5 * mm  # collider rings
 
 
 @dataclass(frozen=True)
@@ -205,7 +204,10 @@ def artery(reach: Reach | None = None) -> Generated:
     pieces = []
     for points, radii in channels:
         rings_at = np.unique(
-            np.r_[np.arange(0, len(points), int(RING_SPACING / SAMPLE_SPACING)), len(points) - 1]
+            np.r_[
+                np.arange(0, len(points), int(decompose.RING_SPACING / SAMPLE_SPACING)),
+                len(points) - 1,
+            ]
         )
         rings = decompose.tube_rings(
             points[rings_at], radii[rings_at], frames(points)[rings_at], wall
@@ -242,7 +244,7 @@ def _ring_collider(thickness: float) -> dict:
     return {
         "representation": "ring_hulls",
         "sectors": decompose.SECTORS,
-        "ring_spacing_mm": RING_SPACING / mm,
+        "ring_spacing_mm": decompose.RING_SPACING / mm,
         "thickness_mm": thickness / mm,
         "clip_tolerance_mm": decompose.CLIP_TOLERANCE / mm,
     }
@@ -403,14 +405,15 @@ def _profile_normals(profile: np.ndarray) -> np.ndarray:
 
 
 def _thin(profile: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Profile vertices about RING_SPACING apart, keeping corners (turns over 20°) and ends."""
+    """Profile vertices about `decompose.RING_SPACING` apart, keeping corners (turns over
+    20°) and ends."""
     t = np.diff(profile, axis=0)
     heading = np.arctan2(t[:, 1], t[:, 0])
     turn = np.abs(np.angle(np.exp(1j * np.diff(heading))))
     corner = np.concatenate([[True], turn > math.radians(20), [True]])
     keep = [0]
     for k in range(1, len(profile)):
-        far = np.linalg.norm(profile[k] - profile[keep[-1]]) >= RING_SPACING
+        far = np.linalg.norm(profile[k] - profile[keep[-1]]) >= decompose.RING_SPACING
         if corner[k] or far:
             keep.append(k)
     return profile[keep], normals[keep]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -28,6 +29,10 @@ WORKSPACE_SPAN = 130 * mm  # PaCMag's workspace is a 65 mm-radius, 65 mm-high cy
 MIN_SPAN = 2 * mm
 CENTRELINE_SLACK = 5 * mm
 MIN_THRESHOLD = 0.01  # CoACD's concavity threshold runs from 0.01 to 1
+# The rings' thickness outward from the lumen's surface: the built-in artery's wall, which
+# holds the tube at the stage's top speed (tests/test_phantoms_import.py); beyond a thinner
+# wall a ring reaches where nothing else is, for one channel.
+RING_THICKNESS = 1.5 * mm
 
 
 def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
@@ -165,11 +170,54 @@ def entry_pose(centreline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return centreline[0].copy(), np.column_stack([x, y, np.cross(x, y)])
 
 
-def _finer(threshold: float) -> str:
-    """What to try when CoACD's hulls are too coarse for the lumen."""
-    if threshold <= MIN_THRESHOLD:
-        return f"--threshold is at CoACD's finest ({MIN_THRESHOLD:g}): try a larger --resolution"
-    return f"try --threshold {max(MIN_THRESHOLD, threshold / 2):g} (now {threshold:g}; slower)"
+class Collider(StrEnum):
+    coacd = "coacd"
+    rings = "rings"
+
+
+def _finer(collider: Collider, threshold: float, max_hulls: int) -> str:
+    """What to try when the hulls are too coarse for the lumen."""
+    if collider is Collider.rings:
+        return "the lumen is not round there: give a centreline through its middle"
+    finer = (
+        f"--threshold is at CoACD's finest ({MIN_THRESHOLD:g}): try a larger --resolution"
+        if threshold <= MIN_THRESHOLD
+        else f"try --threshold {max(MIN_THRESHOLD, threshold / 2):g} (now {threshold:g}; slower)"
+    )
+    if max_hulls != -1:
+        finer += " or no --max-hulls"
+    return f"{finer}; for one channel, --collider rings (seconds)"
+
+
+def coacd_collider(mesh: trimesh.Trimesh, params: decompose.CoacdParams) -> tuple[list, dict]:
+    """CoACD's hulls of the mesh (cached by mesh hash + parameters), and what made them."""
+    start = time.perf_counter()
+    hulls, key, cached = decompose.coacd_hulls(mesh, params)
+    return hulls, {
+        "representation": "coacd",
+        **{k: v for k, v in params.__dict__.items()},
+        "cache_key": key,
+        "mesh_hash": decompose.mesh_hash(mesh),
+        "decomposition_s": round(time.perf_counter() - start, 2),
+        "cached": cached,
+    }
+
+
+def rings_collider(mesh: trimesh.Trimesh, centreline: np.ndarray) -> tuple[list, dict]:
+    """The built-ins' ring hulls, cut from the mesh's lumen surface along the centreline."""
+    runs = decompose.mesh_rings(mesh, centreline, RING_THICKNESS)
+    if not runs:
+        raise TwinError(
+            "the centreline never runs through the mesh's lumen: rays across it find no wall "
+            "all round — check the centreline's units and --scale"
+        )
+    return [piece for run in runs for piece in decompose.ring_pieces(run)], {
+        "representation": "mesh_rings",
+        "sectors": decompose.SECTORS,
+        "ring_spacing_mm": decompose.RING_SPACING / mm,
+        "thickness_mm": RING_THICKNESS / mm,
+        "ends_to_mm": decompose.RING_SPACING / decompose.FINE / mm,
+    }
 
 
 def fitting_placements(
@@ -206,6 +254,13 @@ def import_mesh(
         typer.Option(help="CSV x_mm,y_mm,z_mm[,radius_mm]; estimated for one channel if absent."),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Parent folder; default ./phantoms.")] = None,
+    collider: Annotated[
+        Collider,
+        typer.Option(
+            help="coacd: CoACD's hulls, any shape (tens of seconds); rings: the wall cut into "
+            "rings along the centreline, as the built-ins are, for one round channel."
+        ),
+    ] = Collider.coacd,
     threshold: Annotated[
         float, typer.Option(min=MIN_THRESHOLD, max=1.0, help="CoACD concavity threshold, 0.01-1.")
     ] = 0.05,
@@ -221,7 +276,7 @@ def import_mesh(
         float, typer.Option(min=0.0, help="How far a hull may reach into the lumen's radius.")
     ] = 0.2,
 ) -> None:
-    """Decompose a user's mesh with CoACD and write a phantom folder, checked for an open lumen."""
+    """Decompose a user's mesh into hulls and write a phantom folder, checked for an open lumen."""
     if not name or any(c in name for c in "/\\") or name.startswith("."):
         raise TwinError(f"--name {name!r} must be a plain folder name")
     mesh = read_mesh(file, scale)
@@ -247,28 +302,30 @@ def import_mesh(
     entry_position, entry_rotation = entry_pose(points)
     extent = float(np.max(((mesh.vertices - entry_position) @ entry_rotation)[:, 0]))
     placements = fitting_placements(mesh, extent, entry_position, entry_rotation)
-    params = decompose.CoacdParams(
-        threshold=threshold,
-        max_convex_hull=max_hulls,
-        resolution=resolution,
-        mcts_iterations=mcts_iterations,
-        preprocess_resolution=preprocess_resolution,
-    )
     start = time.perf_counter()
-    hulls, key, cached = decompose.coacd_hulls(mesh, params)
-    seconds = time.perf_counter() - start
+    if collider is Collider.rings:
+        hulls, made = rings_collider(mesh, points)
+    else:
+        params = decompose.CoacdParams(
+            threshold=threshold,
+            max_convex_hull=max_hulls,
+            resolution=resolution,
+            mcts_iterations=mcts_iterations,
+            preprocess_resolution=preprocess_resolution,
+        )
+        hulls, made = coacd_collider(mesh, params)
     report = checks.lumen_check(hulls, points, radius, tolerance_mm * mm)
     if not report.open:
         raise TwinError(
-            f"CoACD's {len(hulls)} hulls seal the lumen at {report.sealed_samples} centreline "
-            f"samples — {_finer(threshold)} or no --max-hulls"
+            f"the {len(hulls)} hulls seal the lumen at {report.sealed_samples} centreline "
+            f"samples — {_finer(collider, threshold, max_hulls)}"
         )
     if not report.clearance_kept:
         where = np.round(points[report.worst_sample] / mm, 1).tolist()
         raise TwinError(
             f"a hull reaches {report.worst_intrusion / mm:.2f} mm into the lumen at {where} mm "
-            f"(tolerance {tolerance_mm:g} mm) — {_finer(threshold)}, or allow it with "
-            f"--tolerance-mm {math.ceil(report.worst_intrusion / mm * 10) / 10:g}"
+            f"(tolerance {tolerance_mm:g} mm) — {_finer(collider, threshold, max_hulls)}, or "
+            f"allow it with --tolerance-mm {math.ceil(report.worst_intrusion / mm * 10) / 10:g}"
         )
     folder = (out if out is not None else Path("phantoms")) / name
     write_phantom(
@@ -286,14 +343,7 @@ def import_mesh(
         placements=placements,
         parameters={"source": str(file), "scale": scale, "file_units": "mm"},
         scaled=f"the file's coordinates × {scale:g}, read in mm",
-        collider={
-            "representation": "coacd",
-            **{k: v for k, v in params.__dict__.items()},
-            "cache_key": key,
-            "mesh_hash": decompose.mesh_hash(mesh),
-            "decomposition_s": round(seconds, 2),
-            "cached": cached,
-        },
+        collider=made,
         checks={
             "watertight": True,
             "lumen_open": report.open,
@@ -307,7 +357,8 @@ def import_mesh(
                 f"left out the {configuration} placement: the mesh does not fit the workspace "
                 "that way (place it with phantom.position_mm)"
             )
+    cached = ", cached" if made.get("cached") else ""
     typer.echo(
-        f"wrote {folder}: {len(hulls)} hulls ({'cached' if cached else f'{seconds:.1f} s'}), "
-        f"worst intrusion {report.worst_intrusion / mm:.3f} mm"
+        f"wrote {folder}: {len(hulls)} {made['representation']} hulls{cached} in "
+        f"{time.perf_counter() - start:.1f} s, worst intrusion {report.worst_intrusion / mm:.3f} mm"
     )

@@ -9,7 +9,9 @@ construction, and no decomposition to run or cache. Where branches meet, a piece
 into another lumen is clipped by that lumen's tangent plane (still convex) or dropped.
 
 A user's mesh goes through CoACD, its parameters recorded and its hulls cached by mesh hash +
-parameters (a few-thousand-face vessel takes tens of seconds; DOMAIN.md §6).
+parameters (a few-thousand-face vessel takes tens of seconds; DOMAIN.md §6), or, for one
+channel, is cut into the same rings (`mesh_rings`): each ring's radius is measured along
+each sector edge from the centreline to the mesh's lumen surface.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -27,9 +30,12 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from twin import atomic
+from twin.phantoms.geometry import frames
 from twin.phantoms.library import save_hulls
 
 SECTORS = 12
+RING_SPACING = 2.5e-3  # m between collider rings along a centreline
+FINE = 50  # steps of a ring spacing to which `mesh_rings` finds a mesh's ends
 CLIP_TOLERANCE = 2e-5  # m a piece may reach into a lumen before it is clipped
 CLIP_PASSES = 4
 
@@ -39,14 +45,15 @@ Depth = Callable[[np.ndarray], np.ndarray]  # lumen depth of (n, 3) points, m (>
 @dataclass(frozen=True)
 class Ring:
     """A lumen cross-section: a circle (centre, radius) in the plane of axes u, v, and the
-    circle it grows to on the wall side (outer_centre, outer_radius)."""
+    circle it grows to on the wall side (outer_centre, outer_radius). A measured section
+    has a radius along each sector edge instead, (SECTORS + 1, 1): `mesh_rings`."""
 
     centre: np.ndarray
     u: np.ndarray
     v: np.ndarray
-    radius: float
+    radius: float | np.ndarray
     outer_centre: np.ndarray
-    outer_radius: float
+    outer_radius: float | np.ndarray
 
 
 def tube_rings(points: np.ndarray, radii: np.ndarray, frames: np.ndarray, thickness: float):
@@ -72,6 +79,99 @@ def ring_pieces(rings: list[Ring], sectors: int = SECTORS) -> list[np.ndarray]:
             s = slice(j, j + 2)
             pieces.append(np.vstack([a_in[s], a_out[s], b_in[s], b_out[s]]))
     return pieces
+
+
+def mesh_rings(
+    mesh: trimesh.Trimesh, centreline: np.ndarray, thickness: float, sectors: int = SECTORS
+) -> list[list[Ring]]:
+    """Rings for `ring_pieces` cut from a one-channel mesh, every RING_SPACING along its
+    centreline: at each station the plane across the centreline cuts the mesh, and each
+    sector edge's radius is where a ray from the centreline along it first meets the cut,
+    the lumen's surface; the pieces' outer faces lie `thickness` out. A run of rings ends
+    where a ray finds no surface (in front of the entry, past the end), its last ring found
+    to a FINE step of the spacing, so the wall is covered to within that of its ends."""
+    line = _resampled(centreline, RING_SPACING / FINE)
+    line_frames = frames(line)
+    phi = 2 * np.pi * np.arange(sectors + 1) / sectors
+
+    def ring(k: int) -> Ring | None:
+        tangent, u, v = line_frames[k].T
+        radii = _ray_reach(mesh, line[k], tangent, u, v, phi)
+        if radii is None:
+            return None
+        r = radii[:, None]
+        return Ring(line[k], u, v, r, line[k], r + thickness)
+
+    stations = np.unique(np.r_[np.arange(0, len(line), FINE), len(line) - 1])
+    rings = {int(k): ring(int(k)) for k in stations}
+    for a, b in itertools.pairwise(stations.tolist()):
+        if (rings[a] is None) != (rings[b] is None):
+            inside, outside = (a, b) if rings[a] is not None else (b, a)
+            edge = rings[inside]
+            while abs(inside - outside) > 1:  # bisect for the mesh's end
+                mid = (inside + outside) // 2
+                found = ring(mid)
+                if found is None:
+                    outside = mid
+                else:
+                    inside, edge = mid, found
+            rings[inside] = edge
+    runs: list[list[tuple[int, Ring]]] = [[]]
+    for k in sorted(rings):
+        found = rings[k]
+        if found is not None:
+            runs[-1].append((k, found))
+        elif runs[-1]:
+            runs.append([])
+    return [_spaced(run) for run in runs if len(run) >= 2]
+
+
+def _spaced(run: list[tuple[int, Ring]]) -> list[Ring]:
+    """A run's rings (by index along the fine line) with none nearer than half a spacing to
+    the one before; an end found just past a station replaces it: thin pieces let the tube
+    sink deeper into the wall (0.72 against 0.48 mm in a jam at the stage's top speed)."""
+    kept = [run[0]]
+    for k, ring in run[1:-1]:
+        if k - kept[-1][0] >= FINE // 2:
+            kept.append((k, ring))
+    if run[-1][0] - kept[-1][0] < FINE // 2 and len(kept) > 1:
+        kept.pop()
+    return [ring for _, ring in [*kept, run[-1]]]
+
+
+def _resampled(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Points every `spacing` along a polyline, its ends included."""
+    arcs = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    keep = np.r_[True, np.diff(arcs) > 0]  # repeated samples would stall the interpolation
+    arcs, points = arcs[keep], points[keep]
+    at = np.linspace(0.0, arcs[-1], max(2, math.ceil(arcs[-1] / spacing) + 1))
+    return np.column_stack([np.interp(at, arcs, points[:, k]) for k in range(3)])
+
+
+def _ray_reach(
+    mesh: trimesh.Trimesh,
+    origin: np.ndarray,
+    normal: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    phi: np.ndarray,
+) -> np.ndarray | None:
+    """Distance from `origin` along each in-plane direction cos φ u + sin φ v to the first
+    segment of the mesh's cut by the plane (origin, normal); None if a ray meets none."""
+    segments = trimesh.intersections.mesh_plane(mesh, normal, origin)
+    if len(segments) == 0:
+        return None
+    a = np.stack([(segments[:, 0] - origin) @ u, (segments[:, 0] - origin) @ v], axis=1)
+    e = np.stack([(segments[:, 1] - segments[:, 0]) @ u, (segments[:, 1] - segments[:, 0]) @ v], 1)
+    d = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    # origin + λ d = a + μ e, solved for every (ray, segment) by 2-D cross products
+    cross_de = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / cross_de
+        mu = (a[None, :, 0] * d[:, None, 1] - a[None, :, 1] * d[:, None, 0]) / cross_de
+    hit = (lam > 0) & (mu >= 0) & (mu <= 1)
+    reach = np.where(hit, lam, np.inf).min(axis=1)
+    return reach if np.isfinite(reach).all() else None
 
 
 def ball_pieces(
