@@ -81,9 +81,7 @@ def ring_pieces(rings: list[Ring], sectors: int = SECTORS) -> list[np.ndarray]:
     return pieces
 
 
-def mesh_rings(
-    mesh: trimesh.Trimesh, centreline: np.ndarray, thickness: float, sectors: int = SECTORS
-) -> list[list[Ring]]:
+def mesh_rings(mesh: trimesh.Trimesh, centreline: np.ndarray, thickness: float) -> list[list[Ring]]:
     """Rings for `ring_pieces` cut from a one-channel mesh, every RING_SPACING along its
     centreline: at each station the plane across the centreline cuts the mesh, and each
     sector edge's radius is where a ray from the centreline along it first meets the cut,
@@ -92,7 +90,7 @@ def mesh_rings(
     to a FINE step of the spacing, so the wall is covered to within that of its ends."""
     line = _resampled(centreline, RING_SPACING / FINE)
     line_frames = frames(line)
-    phi = 2 * np.pi * np.arange(sectors + 1) / sectors
+    phi = 2 * np.pi * np.arange(SECTORS + 1) / SECTORS
 
     def ring(k: int) -> Ring | None:
         tangent, u, v = line_frames[k].T
