@@ -19,6 +19,7 @@ from twin.paths import CALIBRATION, SCENARIOS
 
 OPEN = (SCENARIOS / "vertical_square_15mT.toml").read_text()
 CLOSED = (SCENARIOS / "closed_line_rig_100Hz.toml").read_text()
+NAVIGATION = (SCENARIOS / "heart_targets.toml").read_text()
 
 
 def snapshot(folder: Path) -> dict[str, bytes | str]:
@@ -100,6 +101,12 @@ SCENARIO_CASES = [
     ("late window", edit(CLOSED, "[sensors]", "[sensors]\nfbg_dropouts_s = [[3, 99]]"), "after"),
     ("nan window", edit(CLOSED, "[sensors]", "[sensors]\nfbg_dropouts_s = [[nan, 2]]"), "dropout"),
     ("huge max field", edit(CLOSED, "settle_s = 5", "settle_s = 5\nmax_field_mT = 1000"), "max_f"),
+    # the coils make 52-95 mT at the heart's entry: 500 mT ran 30 s saturated, every target missed
+    (
+        "huge autopilot field",
+        edit(NAVIGATION, "field_mT = 50 ", "field_mT = 500 "),
+        "control.field_mT = 500 mT: on the way to target 'A' the coils make at most",
+    ),
     ("far centre", edit(CLOSED, "centre_mm = [-10, -10]", "centre_mm = [-70, 0]"), "centre_mm"),
     ("huge gain", edit(CLOSED, "kp_Nm_per_rad_s = 2.5e-3", "kp_Nm_per_rad_s = 10"), "kp_Nm"),
     ("fast vision", edit(CLOSED, "[sensors]", "[sensors]\nvision_rate_hz = 5000"), "vision_rate"),

@@ -171,6 +171,29 @@ def test_the_tube_stays_inside_an_imported_vessel_at_top_speed(
     assert plant.worst_wall_depth <= 0.5e-3 and run.self_contacts == 0
 
 
+def _cup(path: Path) -> Path:
+    """The tube closed at its +z end by a 1.5 mm cap: a blind channel (lumen r 4 mm)."""
+    outer = trimesh.creation.cylinder(radius=5.5, height=30.0, sections=32)
+    inner = trimesh.creation.cylinder(radius=4.0, height=30.0, sections=32)
+    inner.apply_translation([0, 0, -1.5])  # open at z = -15, closed from 13.5 to 15
+    trimesh.boolean.difference([outer, inner], engine="manifold").export(path)
+    return path
+
+
+def test_centreline_is_read_in_mm_whatever_the_mesh_scale(tmp_path: Path) -> None:
+    """A mesh in metres with --scale 1000, and the centreline in mm as its header says."""
+    mesh = trimesh.creation.annulus(r_min=4e-3, r_max=5.5e-3, height=30e-3, sections=32)
+    mesh.export(tmp_path / "metres.stl")
+    (tmp_path / "c.csv").write_text("x_mm,y_mm,z_mm\n0,0,-14\n0,0,14\n")
+    args = ["--scale", "1000", "--centreline", str(tmp_path / "c.csv"), "--collider", "rings"]
+    result = twin(tmp_path, str(tmp_path / "metres.stl"), "--name", "m", *args)
+    assert result.returncode == 0, result.stderr
+    assert "entry at (0, 0, -14) mm" in result.stdout  # which end the tube goes in by
+    p = load_phantom(tmp_path / "phantoms" / "m")
+    assert np.allclose(p.centreline[[0, -1], 2], [-14e-3, 14e-3])
+    assert np.allclose(p.radius, 4e-3, atol=0.05e-3)
+
+
 def _open_box(path: Path) -> Path:
     box = trimesh.creation.box(extents=(10, 10, 10))
     trimesh.Trimesh(box.vertices, box.faces[2:]).export(path)  # one side missing
@@ -210,6 +233,19 @@ def _branched(folder: Path) -> Path:
         (lambda d: tube(d / "s.stl"), ["--centreline", "{short}"], "row 3 has 3 values"),
         (_branched, [], "give the lumen's centreline with --centreline"),
         (lambda d: tube(d / "o.stl"), ["--centreline", "{beside}", "--collider", "rings"], "never"),
+        (lambda d: tube(d / "b.stl"), ["--centreline", "{beside}"], "never runs through"),
+        (lambda d: tube(d / "x.stl"), ["--centreline", "{exits}"], "row 4 at (9, 0, 0) mm is not"),
+        (
+            lambda d: tube(d / "c.stl"),
+            ["--centreline", "{off_centre}"],
+            "radius_mm = 4, but the wall is",
+        ),
+        (lambda d: _cup(d / "cup.stl"), ["--centreline", "{closed_first}"], "the way in is closed"),
+        (
+            lambda d: _cup(d / "cup2.stl"),
+            ["--centreline", "{blind}", "--collider", "rings"],
+            "past the centreline's last row the lumen is closed",
+        ),
     ],
     ids=[
         "unreadable",
@@ -226,6 +262,11 @@ def _branched(folder: Path) -> Path:
         "centreline-row-missing-its-radius",
         "branched-without-centreline",
         "rings-around-a-centreline-beside-the-lumen",
+        "coacd-around-a-centreline-beside-the-lumen",
+        "centreline-leaving-the-lumen",
+        "centreline-radius-the-wall-does-not-leave",
+        "entry-at-a-closed-end",
+        "rings-for-a-blind-end",
     ],
 )
 def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args, expected):
@@ -237,6 +278,10 @@ def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args,
         "unnamed": "x,y,z\n0,0,14\n0,0,-14",
         "short": "x_mm,y_mm,z_mm,radius_mm\n0,0,14,4\n0,0,-14",
         "beside": "x_mm,y_mm,z_mm\n7,0,14\n7,0,-14",  # outside the 5.5 mm outer wall
+        "exits": "x_mm,y_mm,z_mm\n0,0,10\n0,0,0\n9,0,0",  # out through the wall
+        "off_centre": "x_mm,y_mm,z_mm,radius_mm\n3,0,14,4\n3,0,-14,4",  # 1 mm from the wall
+        "closed_first": "x_mm,y_mm,z_mm\n0,0,12\n0,0,-14",  # entry under the cup's cap
+        "blind": "x_mm,y_mm,z_mm\n0,0,-14\n0,0,12",
     }
     for name, text in centrelines.items():
         (tmp_path / f"{name}.csv").write_text(f"{text}\n")

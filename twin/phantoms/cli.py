@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -20,6 +21,7 @@ from twin.datafile import read_number_table
 from twin.errors import TwinError
 from twin.field import load_coils
 from twin.phantoms import checks, decompose
+from twin.phantoms.geometry import frames
 from twin.phantoms.library import PLACED_CONFIGURATIONS, Placement, write_phantom
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
@@ -28,11 +30,16 @@ mm = 1e-3
 WORKSPACE_SPAN = 130 * mm  # PaCMag's workspace is a 65 mm-radius, 65 mm-high cylinder
 MIN_SPAN = 2 * mm
 CENTRELINE_SLACK = 5 * mm
+LUMEN_CHECKS = 400  # centreline samples at most tested for lying in the lumen (~2 ms each)
 MIN_THRESHOLD = 0.01  # CoACD's concavity threshold runs from 0.01 to 1
 # The rings' thickness outward from the lumen's surface: the built-in artery's wall, which
 # holds the tube at the stage's top speed (tests/test_phantoms_import.py); beyond a thinner
 # wall a ring reaches where nothing else is, for one channel.
 RING_THICKNESS = 1.5 * mm
+
+
+def _mm_text(point: np.ndarray) -> str:
+    return ", ".join(f"{v / mm:.4g}" for v in point)
 
 
 def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
@@ -72,11 +79,9 @@ MAX_CENTRELINE_ROWS = 100_000
 MAX_CENTRELINE_BYTES = 8 << 20  # room for those rows at ~80 bytes each
 
 
-def read_centreline(
-    path: Path, scale: float
-) -> tuple[np.ndarray, np.ndarray | None, tuple[int, ...]]:
-    """x_mm,y_mm,z_mm[,radius_mm[,branch]] rows (the mesh's units, times `scale`) → m, and
-    each row's line in the file (messages name a row by it)."""
+def read_centreline(path: Path) -> tuple[np.ndarray, np.ndarray | None, tuple[int, ...]]:
+    """x_mm,y_mm,z_mm[,radius_mm[,branch]] rows, in mm as the header says (`--scale` is the
+    mesh's alone) → m, and each row's line in the file (messages name a row by it)."""
 
     def columns(header: list[str]) -> None:
         if len(header) < 3 or header != CENTRELINE_COLUMNS[: len(header)]:
@@ -91,8 +96,8 @@ def read_centreline(
     rows, lines = table.values, table.lines
     if len(rows) < 2:
         raise TwinError(f"centreline {path} has one row — give ≥ 2 samples along the lumen")
-    points = rows[:, :3] * scale * mm
-    radius = rows[:, 3] * scale * mm if rows.shape[1] >= 4 else None
+    points = rows[:, :3] * mm
+    radius = rows[:, 3] * mm if rows.shape[1] >= 4 else None
     if radius is not None and (radius <= 0).any():
         row = int(np.argmax(radius <= 0))
         raise TwinError(
@@ -114,11 +119,65 @@ def check_centreline_in_mesh(
     outside = ((points < low) | (points > high)).any(axis=1)
     if outside.any():
         row = int(np.argmax(outside))
-        where = ", ".join(f"{v / mm:g}" for v in points[row])
         raise TwinError(
-            f"centreline {path} row {lines[row]} at ({where}) mm lies outside the mesh — it "
-            "must run through the lumen, in the mesh's units"
+            f"centreline {path} row {lines[row]} at ({_mm_text(points[row])}) mm lies outside "
+            "the mesh — it must run through the lumen, in mm (as the mesh is after --scale)"
         )
+
+
+def check_in_lumen(points: np.ndarray, where: Callable[[int], str], mesh: trimesh.Trimesh) -> None:
+    """Every sample lies in the lumen — rays across the centreline there meet the wall all
+    round (`decompose.lumen_radii`) — but for a lead-in in front of the entry and a lead-out
+    past the far end, each up to CENTRELINE_SLACK. A centreline beside the mesh, or off the
+    lumen into the open, passes the hulls' checks: they only ask that it keep clear of them."""
+    step = max(1, len(points) // LUMEN_CHECKS)
+    checked = np.unique(np.r_[np.arange(0, len(points), step), len(points) - 1])
+    arcs = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    line_frames = frames(points)
+    enclosed = np.array(
+        [decompose.lumen_radii(mesh, points[k], line_frames[k]) is not None for k in checked]
+    )
+    if not enclosed.any():
+        raise TwinError(
+            "the centreline never runs through the mesh's lumen: rays across it find no wall "
+            "all round — check that it is in mm and belongs to this mesh"
+        )
+    first, last = checked[enclosed][0], checked[enclosed][-1]
+    lead = (checked < first) & (arcs[first] <= CENTRELINE_SLACK)
+    lead |= (checked > last) & (arcs[-1] - arcs[last] <= CENTRELINE_SLACK)
+    astray = ~enclosed & ~lead
+    if astray.any():
+        k = int(checked[np.argmax(astray)])
+        raise TwinError(
+            f"{where(k)} at ({_mm_text(points[k])}) mm is not in the lumen: rays across the "
+            "centreline there find no wall all round — it must run through the lumen's middle"
+        )
+
+
+def check_radius(
+    given: np.ndarray, measured: np.ndarray, tolerance: float, where: Callable[[int], str]
+) -> None:
+    """A given lumen radius the mesh's wall does not leave: the hulls on that wall would be
+    refused as reaching into the lumen, for the centreline's fault, not theirs."""
+    k = int(np.argmax(given - measured))
+    if given[k] - measured[k] > tolerance:
+        raise TwinError(
+            f"{where(k)}: radius_mm = {given[k] / mm:.4g}, but the wall is "
+            f"{measured[k] / mm:.3g} mm from it — the centreline is off the lumen's middle "
+            "there, or the radius is wrong (leave the column out to have it measured)"
+        )
+
+
+def check_way_in(
+    mesh: trimesh.Trimesh, origin: np.ndarray, direction: np.ndarray, problem: str
+) -> None:
+    """Nothing of the mesh along the ray from `origin`: refused with `problem` otherwise."""
+    hits, _, _ = trimesh.ray.ray_triangle.RayMeshIntersector(mesh).intersects_location(
+        origin[None], direction[None]
+    )
+    if len(hits):
+        nearest = hits[np.argmin(np.linalg.norm(hits - origin, axis=1))]
+        raise TwinError(problem.format(at=_mm_text(nearest)))
 
 
 def estimate_centreline(mesh: trimesh.Trimesh, spacing: float = 1 * mm) -> np.ndarray:
@@ -204,13 +263,18 @@ def coacd_collider(mesh: trimesh.Trimesh, params: decompose.CoacdParams) -> tupl
 
 
 def rings_collider(mesh: trimesh.Trimesh, centreline: np.ndarray) -> tuple[list, dict]:
-    """The built-ins' ring hulls, cut from the mesh's lumen surface along the centreline."""
+    """The built-ins' ring hulls, cut from the mesh's lumen surface along the centreline.
+    They cover a channel's wall around the centreline, not a closed end past it."""
+    ahead = centreline[-1] - centreline[max(0, len(centreline) - 4)]
+    check_way_in(
+        mesh,
+        centreline[-1],
+        ahead / np.linalg.norm(ahead),
+        "past the centreline's last row the lumen is closed, at ({at}) mm: rings cover a "
+        "channel's wall, not its closed end — run the centreline out of an open end, or use "
+        "--collider coacd, which covers the end",
+    )
     runs = decompose.mesh_rings(mesh, centreline, RING_THICKNESS)
-    if not runs:
-        raise TwinError(
-            "the centreline never runs through the mesh's lumen: rays across it find no wall "
-            "all round — check the centreline's units and --scale"
-        )
     return [piece for run in runs for piece in decompose.ring_pieces(run)], {
         "representation": "mesh_rings",
         "sectors": decompose.SECTORS,
@@ -251,7 +315,10 @@ def import_mesh(
     scale: Annotated[float, typer.Option(help="Multiply the file's coordinates first.")] = 1.0,
     centreline: Annotated[
         Path | None,
-        typer.Option(help="CSV x_mm,y_mm,z_mm[,radius_mm]; estimated for one channel if absent."),
+        typer.Option(
+            help="CSV x_mm,y_mm,z_mm[,radius_mm] in mm, from the entry (first row) to the "
+            "target 'end' (last row); estimated for one straight-ish channel if absent."
+        ),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Parent folder; default ./phantoms.")] = None,
     collider: Annotated[
@@ -281,10 +348,17 @@ def import_mesh(
         raise TwinError(f"--name {name!r} must be a plain folder name")
     mesh = read_mesh(file, scale)
     if centreline is not None:
-        points, radius, lines = read_centreline(centreline, scale)
+        points, radius, lines = read_centreline(centreline)
         check_centreline_in_mesh(centreline, points, lines, mesh)
+
+        def where(k: int) -> str:
+            return f"centreline {centreline} row {lines[k]}"
     else:
         points, radius = estimate_centreline(mesh), None
+
+        def where(k: int) -> str:
+            return f"the estimated centreline's sample {k + 1}"
+
     distance = checks.surface_distance(mesh, points)
     inside = mesh.contains(points) if mesh.is_watertight else np.zeros(len(points), bool)
     if inside.any() and centreline is None:
@@ -296,10 +370,21 @@ def import_mesh(
     if inside.any():
         raise TwinError(
             f"{int(inside.sum())} centreline samples lie inside the wall material, not in the "
-            "lumen — check the centreline's units and --scale"
+            "lumen — check that the centreline is in mm"
         )
+    check_in_lumen(points, where, mesh)
+    if radius is not None:
+        check_radius(radius, distance, tolerance_mm * mm, where)
     radius = distance if radius is None else radius
     entry_position, entry_rotation = entry_pose(points)
+    check_way_in(
+        mesh,
+        entry_position,
+        -entry_rotation[:, 0],
+        "the way in is closed: back from the centreline's first row, the entry, the tube's "
+        "axis meets the mesh at ({at}) mm — list the centreline from the open end the tube "
+        "goes in by",
+    )
     extent = float(np.max(((mesh.vertices - entry_position) @ entry_rotation)[:, 0]))
     placements = fitting_placements(mesh, extent, entry_position, entry_rotation)
     start = time.perf_counter()
@@ -361,4 +446,8 @@ def import_mesh(
     typer.echo(
         f"wrote {folder}: {len(hulls)} {made['representation']} hulls{cached} in "
         f"{time.perf_counter() - start:.1f} s, worst intrusion {report.worst_intrusion / mm:.3f} mm"
+    )
+    typer.echo(
+        f"entry at ({_mm_text(points[0])}) mm, the centreline's first sample; target 'end' at "
+        f"({_mm_text(points[-1])}) mm, its last"
     )

@@ -83,20 +83,18 @@ def ring_pieces(rings: list[Ring], sectors: int = SECTORS) -> list[np.ndarray]:
 
 def mesh_rings(mesh: trimesh.Trimesh, centreline: np.ndarray, thickness: float) -> list[list[Ring]]:
     """Rings for `ring_pieces` cut from a one-channel mesh, every RING_SPACING along its
-    centreline: at each station the plane across the centreline cuts the mesh, and each
-    sector edge's radius is where a ray from the centreline along it first meets the cut,
-    the lumen's surface; the pieces' outer faces lie `thickness` out. A run of rings ends
+    centreline, each sector edge's radius measured to the mesh's lumen surface
+    (`lumen_radii`); the pieces' outer faces lie `thickness` out. A run of rings ends
     where a ray finds no surface (in front of the entry, past the end), its last ring found
     to a FINE step of the spacing, so the wall is covered to within that of its ends."""
     line = _resampled(centreline, RING_SPACING / FINE)
     line_frames = frames(line)
-    phi = 2 * np.pi * np.arange(SECTORS + 1) / SECTORS
 
     def ring(k: int) -> Ring | None:
-        tangent, u, v = line_frames[k].T
-        radii = _ray_reach(mesh, line[k], tangent, u, v, phi)
+        radii = lumen_radii(mesh, line[k], line_frames[k])
         if radii is None:
             return None
+        _, u, v = line_frames[k].T
         r = radii[:, None]
         return Ring(line[k], u, v, r, line[k], r + thickness)
 
@@ -146,23 +144,20 @@ def _resampled(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.column_stack([np.interp(at, arcs, points[:, k]) for k in range(3)])
 
 
-def _ray_reach(
-    mesh: trimesh.Trimesh,
-    origin: np.ndarray,
-    normal: np.ndarray,
-    u: np.ndarray,
-    v: np.ndarray,
-    phi: np.ndarray,
-) -> np.ndarray | None:
-    """Distance from `origin` along each in-plane direction cos φ u + sin φ v to the first
-    segment of the mesh's cut by the plane (origin, normal); None if a ray meets none."""
-    segments = trimesh.intersections.mesh_plane(mesh, normal, origin)
+def lumen_radii(mesh: trimesh.Trimesh, point: np.ndarray, frame: np.ndarray) -> np.ndarray | None:
+    """The lumen's radius along each of a ring's SECTORS + 1 edges about `point`, in the plane
+    across the centreline (`frame`'s columns: tangent, u, v): where a ray from the point
+    first meets the mesh's cut by that plane. None if a ray meets none: the point is not
+    enclosed by the wall (in front of the entry, beside the mesh, at a hole)."""
+    tangent, u, v = frame.T
+    segments = trimesh.intersections.mesh_plane(mesh, tangent, point)
     if len(segments) == 0:
         return None
-    a = np.stack([(segments[:, 0] - origin) @ u, (segments[:, 0] - origin) @ v], axis=1)
+    a = np.stack([(segments[:, 0] - point) @ u, (segments[:, 0] - point) @ v], axis=1)
     e = np.stack([(segments[:, 1] - segments[:, 0]) @ u, (segments[:, 1] - segments[:, 0]) @ v], 1)
+    phi = 2 * np.pi * np.arange(SECTORS + 1) / SECTORS
     d = np.stack([np.cos(phi), np.sin(phi)], axis=1)
-    # origin + λ d = a + μ e, solved for every (ray, segment) by 2-D cross products
+    # point + λ d = a + μ e, solved for every (ray, segment) by 2-D cross products
     cross_de = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / cross_de

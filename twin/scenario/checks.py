@@ -10,6 +10,7 @@ import numpy as np
 from twin.controller.programme import FieldProgramme
 from twin.errors import TwinError
 from twin.field import CoilSystem, FieldSource, beyond_limits, currents_for_field
+from twin.navigation.route import Route
 from twin.scenario.schema import ClosedLoop, Scenario, Schedule, Trajectory
 
 FEASIBILITY_SAMPLES = 64
@@ -35,24 +36,40 @@ def check_path_in_workspace(
         )
 
 
-def strongest_field(field_map: FieldSource, point: np.ndarray, limits: np.ndarray) -> float:
-    """The largest |B| (T) the coils can make at `point`: the field is linear in the currents,
-    so its largest magnitude is at a corner of the box of current limits."""
-    beta = field_map.unit_field(point[None])[0]
+def strongest_field(field_map: FieldSource, points: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """The largest |B| (T) the coils can make at each of the (n, 3) points: the field is
+    linear in the currents, so its largest magnitude is at a corner of the box of limits."""
+    beta = field_map.unit_field(np.atleast_2d(points))
     corners = np.array(list(itertools.product((-1.0, 1.0), repeat=3))) * limits
-    return float(np.linalg.norm(corners @ beta.T, axis=1).max())
+    return np.linalg.norm(np.einsum("nij,cj->nci", beta, corners), axis=2).max(axis=1)
 
 
 def check_closed_loop_fields(
     config: ClosedLoop, field_map: FieldSource, tip: np.ndarray, limits: np.ndarray
 ) -> None:
-    strongest = 1e3 * strongest_field(field_map, tip, limits)
+    strongest = 1e3 * float(strongest_field(field_map, tip, limits)[0])
     for key in ("max_field_mT", "plan_field_mT"):
         value = getattr(config, key)
         if value > strongest:
             raise TwinError(
                 f"control.{key} = {value:g} mT: the coils make at most {strongest:.1f} mT at "
                 "the tip, in any direction — lower it"
+            )
+
+
+def check_route_fields(
+    field_mT: float, field_map: FieldSource, routes: list[Route], limits: np.ndarray
+) -> None:
+    """The autopilot asks for `field_mT` wherever its routes take the tip: refused where the
+    coils cannot make it in any direction (it would saturate there, steering nowhere)."""
+    for route in routes:
+        strongest = 1e3 * strongest_field(field_map, route.points, limits)
+        k = int(np.argmin(strongest))
+        if field_mT > strongest[k]:
+            at = ", ".join(f"{1e3 * v:.1f}" for v in route.points[k])
+            raise TwinError(
+                f"control.field_mT = {field_mT:g} mT: on the way to target {route.target!r} the "
+                f"coils make at most {strongest[k]:.1f} mT, at ({at}) mm — lower it"
             )
 
 
