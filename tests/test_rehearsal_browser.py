@@ -31,7 +31,9 @@ SCREENSHOT = REPO / "test-artifacts" / "viewer_rehearsal.png"
 @pytest.fixture
 def viewer(tmp_path: Path) -> Iterator[Viewer]:
     assert CHROMIUM.exists(), "no /usr/bin/chromium: run tools/setup.sh"
-    session = from_scenario(load_scenario(artery_rehearsal(tmp_path, 120)))
+    # Long enough not to end while the page is slow: at 4× the 120 s it had were spent in the
+    # 30 s a slow machine's Chromium took to steer, and the stage then never reached -42 mm.
+    session = from_scenario(load_scenario(artery_rehearsal(tmp_path, 1200)))
     # paused until the page plays it; at 4× real time (flat out it would end unwatched)
     viewer = Viewer(session, port=free_port(), speed=4.0, running=False)
     yield viewer
@@ -117,9 +119,12 @@ def test_a_rehearsal_in_the_browser(viewer: Viewer, tmp_path: Path) -> None:
                 what="the reached target drawn green and labelled",
             )
             assert tuple(panel._targets[1].color) != REACHED  # external_end: not yet
-            # The wall force the page showed followed the contact: none at first, then some,
-            # each within the 0.5 N limit (green) as the autopilot keeps it.
-            assert forces[0][0] == 0.0 and max(f for f, _ in forces) > 0.0, forces
+            # The wall force the page showed followed the contact: it changed as the tube
+            # went in and touched (whether it touched by the hand-over depends on how long the
+            # page took: 4 mN at the first sample on a slow machine), each within the 0.5 N
+            # limit (green) as the autopilot keeps it.
+            shown = [f for f, _ in forces]
+            assert max(shown) > 0.0 and len(set(shown)) > 1, forces
             assert all(above == ("true" if f > 0.5 else "false") for f, above in forces)
             after_plot = stage_plot.screenshot()
             assert before_plot != after_plot, "the stage plot stood still"
