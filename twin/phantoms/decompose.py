@@ -124,8 +124,9 @@ def mesh_rings(mesh: trimesh.Trimesh, centreline: np.ndarray, thickness: float) 
 
 def _spaced(run: list[tuple[int, Ring]]) -> list[Ring]:
     """A run's rings (by index along the fine line) with none nearer than half a spacing to
-    the one before; an end found just past a station replaces it: thin pieces let the tube
-    sink deeper into the wall (0.72 against 0.48 mm in a jam at the stage's top speed)."""
+    the one before; an end found just past a station replaces it. Thin pieces let the tube
+    sink deeper into the wall: with the bisection's rings kept (pieces 0.05-1.25 mm long at
+    the entry) a jam at the stage's top speed sank 0.72 mm, without them 0.48 mm."""
     kept = [run[0]]
     for k, ring in run[1:-1]:
         if k - kept[-1][0] >= FINE // 2:
