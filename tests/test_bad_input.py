@@ -10,6 +10,8 @@ from __future__ import annotations
 import errno
 import os
 import re
+import signal
+import threading
 from pathlib import Path
 
 import pytest
@@ -340,3 +342,19 @@ def test_mujoco_warnings_become_held_warnings_not_a_log_in_the_users_folder(
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
     assert run_cli(["design", "long"]) == 0
     assert mujoco.get_mju_user_warning() is previous
+
+
+def test_ctrl_c_mid_run_says_aborted_and_leaves_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The CLI library hands a Ctrl-C back as status 130, which used to pass silently."""
+    timer = threading.Timer(3.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        out = tmp_path / "out"
+        code = run_cli(["run", str(SCENARIOS / "closed_line_rig_100Hz.toml"), "--out", str(out)])
+    finally:
+        timer.cancel()
+    assert code == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "aborted"
+    assert not out.exists()  # the run wrote to a temporary folder, removed

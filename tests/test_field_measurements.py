@@ -113,13 +113,26 @@ def _scaled(rows: list[str], columns: slice, factor: float) -> list[str]:
     return out
 
 
+def _swapped(rows: list[str]) -> list[str]:
+    """The rows with Bx and By exchanged: |B| is unchanged, its direction is not."""
+    out = [rows[0]]
+    for row in rows[1:]:
+        cells = row.split(",")
+        cells[6], cells[7] = cells[7], cells[6]
+        out.append(",".join(cells))
+    return out
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [
         ("\n".join([HEADER.replace(",Bz_mT", ""), *_rows(80)[1:]]), "missing column Bz_mT"),
         ("\n".join([*_rows(80)[:5], "1,2,3,4,5,6,7,8,nan", *_rows(80)[5:]]), "not finite"),
         ("\n".join([*_rows(80)[:5], "100,2,3,4,5,6,7,8,9", *_rows(80)[5:]]), "outside the"),
-        ("\n".join(_rows(40)), "needs 63 fitted rows"),
+        ("\n".join(_rows(40)), "needs more than 63 fitted rows"),
+        # 63 fitted + 16 held out: as many rows as coefficients fitted exactly, RMS 0 mT
+        ("\n".join(_rows(79)), "needs more than 63 fitted rows"),
+        ("\n".join(_swapped(_rows(80))), "the probe's field points"),
         ("\n".join(_scaled(_rows(80), slice(0, 3), 1e-3)), "look like metres"),
         ("\n".join([*_rows(80)[:5], "1,2,3,100,5,6,7,8,9", *_rows(80)[5:]]), "100 A on pair 1"),
         ("\n".join(_scaled(_rows(80), slice(6, 9), 1e-3)), "reads 0.001× the field"),
@@ -135,6 +148,8 @@ def _scaled(rows: list[str], columns: slice, factor: float) -> list[str]:
         "nan",
         "outside",
         "few",
+        "exactly-determined",
+        "swapped-axes",
         "metres",
         "beyond-the-amplifiers",
         "tesla",

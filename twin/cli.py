@@ -248,13 +248,13 @@ def run_cli(args: list[str]) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
-            # Without standalone mode the library returns an exit status instead of exiting.
+            # Without standalone mode the library returns an exit status instead of exiting;
+            # a Ctrl-C (KeyboardInterrupt) comes back as its status 130.
             code = command.main(args=args, prog_name="twin", standalone_mode=False)
         except typer.Exit as done:
             return done.exit_code
         except (typer.Abort, KeyboardInterrupt):
-            typer.echo("aborted", err=True)
-            return 130
+            code = 130
         except typer.TyperException as usage:  # the CLI library's usage errors
             message = usage_message(usage)
             if message:  # no-args help was printed already
@@ -269,6 +269,9 @@ def run_cli(args: list[str]) -> int:
             return fail("out of memory — ask for fewer points, samples or a shorter run")
         finally:
             mujoco.set_mju_user_warning(previous)
+    if code == 130:  # what it wrote is already cleaned up; its warnings do not matter now
+        typer.echo("aborted", err=True)
+        return 130
     for line in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
         typer.echo(f"warning: {line}", err=True)
     return code if isinstance(code, int) else 0

@@ -31,6 +31,9 @@ MAX_ROWS = 200_000  # ~20 MB of CSV, a 1e8-cell least-squares problem at degree 
 MIN_COVERAGE = 0.1  # of the workspace's diameter: a probe's positions span more in mm
 STRONG_FIELD = 1e-3  # T: readings compared with what the coils make where they make this
 MAX_FIELD_RATIO = 2.0
+# cos of the median angle allowed between a reading and the coils' field there: a probe a few
+# degrees off reads 0.99; swapped axes, a reversed pair or another frame read far less
+MIN_FIELD_COSINE = 0.9
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,17 @@ def _check_units(
             f"{path}: the probe reads {ratio:.3g}× the field the coils make at these positions "
             "and currents — fields must be in mT and currents in A"
         )
+    # |B| alone passes a probe whose axes are swapped: the map would be wrong in direction
+    cosine = np.einsum("ni,ni->n", fields[strong], made[strong])
+    cosine /= np.linalg.norm(fields[strong], axis=1) * np.linalg.norm(made[strong], axis=1)
+    median = float(np.median(cosine))
+    if median < MIN_FIELD_COSINE:
+        angle = np.degrees(np.arccos(np.clip(median, -1.0, 1.0)))
+        raise TwinError(
+            f"{path}: the probe's field points {angle:.0f}° "
+            "(median) from the field the coils make at these positions and currents — check "
+            "that Bx/By/Bz_mT are the coils' x/y/z axes and each pair's current sign"
+        )
 
 
 def _check_columns(path: Path, header: list[str]) -> None:
@@ -134,10 +148,10 @@ def fit_measured(
     held = round(hold_out * n)
     fitted = n - held
     unknowns = basis_size(degree)  # per pair; each row gives 3 components of Σ_j I_j β_j
-    if fitted < unknowns or held < 1:
+    if fitted <= unknowns or held < 1:  # as many rows as coefficients: an exact fit, no residual
         raise TwinError(
-            f"{data.source} has {n} rows: degree {degree} needs {unknowns} fitted rows (3 "
-            f"pairs × {unknowns} coefficients, 3 components a row) plus a held-out share of "
+            f"{data.source} has {n} rows: degree {degree} needs more than {unknowns} fitted rows "
+            f"(3 pairs × {unknowns} coefficients, 3 components a row) plus a held-out share of "
             f"{hold_out:g} of at least one row — measure more or lower --degree"
         )
     order = np.random.default_rng(seed).permutation(n)
