@@ -387,6 +387,20 @@ def test_the_table_is_rewritten_as_runs_finish_not_after_each_and_kept_on_ctrl_c
     assert writes == [1, 5]  # the first at once, then the rest when Ctrl-C ended the runs
 
 
+def test_ctrl_c_tells_how_to_go_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = 'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = [4, 5]\n'
+    path, out = write_sweep(tmp_path, text, "quick"), tmp_path / "out"
+    real = sweep_run.run_plan
+    monkeypatch.setattr(
+        sweep_run, "run_plan", lambda plan, o, *a: real(plan, o, _Interrupted(1), progress=False)
+    )
+    assert run_cli(["sweep", str(path), "--out", str(out)]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-2:] == [f"stopped: rerun with --resume --out {out} to run what is left", "aborted"]
+
+
 def test_one_number_written_two_ways_is_not_a_varied_key(tmp_path: Path) -> None:
     text = 'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = [5, 5.0]\n'
     plan = load_plan(write_sweep(tmp_path, text, "same"))

@@ -126,7 +126,11 @@ def sweep(
     from twin.sweep.results import CSV, FINISHED, SUMMARY
     from twin.sweep.run import run_sweep
 
-    outcome = run_sweep(sweep_file, out, backend.value, workers, address, resume, progress)
+    try:
+        outcome = run_sweep(sweep_file, out, backend.value, workers, address, resume, progress)
+    except KeyboardInterrupt:  # the runs finished are in the table; say how to go on
+        typer.echo(f"stopped: rerun with --resume --out {out} to run what is left", err=True)
+        raise
     bad = [row for row in outcome.rows if row["status"] not in FINISHED]
     unhealthy = [row for row in outcome.rows if row["status"] == "unhealthy"]
     for row in unhealthy:
