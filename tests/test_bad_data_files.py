@@ -247,6 +247,7 @@ CASES = [
         "cal-nested", "calibration", lambda: '{"plan": ' + "[" * DEEP + "]" * DEEP + "}", "{file}"
     ),
     Case("cal-top-level", "calibration", lambda: "[1, 2, 3]", "{file}"),
+    Case("cal-not-json", "calibration", lambda: "coil,gain\n1,2\n", "is not valid JSON (line 1"),
     # `twin field fit`: noise options that would make an all-NaN calibration
     Case("fit-nan-noise", "fit", None, "probe-noise", ("--probe-noise-mT", "nan")),
     Case("fit-inf-noise", "fit", None, "probe-noise", ("--probe-noise-mT", "inf")),

@@ -287,7 +287,10 @@ def _read_json(path: Path) -> object:
     except UnicodeDecodeError:
         raise TwinError(f"calibration {path} cannot be read: it is not UTF-8 text") from None
     except json.JSONDecodeError as error:
-        raise TwinError(f"calibration {path} cannot be read: {_one_line(error)}") from None
+        raise TwinError(
+            f"calibration {path} is not valid JSON (line {error.lineno}, column {error.colno}: "
+            f"{error.msg.lower()}) — give a file `twin field fit` wrote"
+        ) from None
     except RecursionError:
         raise TwinError(
             f"calibration {path} cannot be read: its JSON is nested too deeply"
