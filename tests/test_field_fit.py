@@ -135,7 +135,7 @@ def test_malformed_calibration_files_give_one_line_errors(tmp_path: Path) -> Non
     with pytest.raises(TwinError, match="coefficients for degree"):
         read_calibration(path)
     path.write_text("{")
-    with pytest.raises(TwinError, match="cannot be read"):
+    with pytest.raises(TwinError, match="is not valid JSON"):
         read_calibration(path)
     with pytest.raises(TwinError, match="run `twin field fit`"):
         read_calibration(tmp_path / "missing.json")
