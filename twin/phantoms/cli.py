@@ -21,7 +21,7 @@ from twin.datafile import read_number_table
 from twin.errors import TwinError
 from twin.field import load_coils
 from twin.phantoms import checks, decompose
-from twin.phantoms.geometry import frames
+from twin.phantoms.geometry import arc_lengths, frames
 from twin.phantoms.library import PLACED_CONFIGURATIONS, Placement, write_phantom
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
@@ -132,7 +132,7 @@ def check_in_lumen(points: np.ndarray, where: Callable[[int], str], mesh: trimes
     lumen into the open, passes the hulls' checks: they only ask that it keep clear of them."""
     step = max(1, len(points) // LUMEN_CHECKS)
     checked = np.unique(np.r_[np.arange(0, len(points), step), len(points) - 1])
-    arcs = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    arcs = arc_lengths(points)
     line_frames = frames(points)
     enclosed = np.array(
         [decompose.lumen_radii(mesh, points[k], line_frames[k]) is not None for k in checked]

@@ -30,7 +30,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from twin import atomic
-from twin.phantoms.geometry import frames
+from twin.phantoms.geometry import arc_lengths, frames
 from twin.phantoms.library import save_hulls
 
 SECTORS = 12
@@ -138,7 +138,7 @@ def _spaced(run: list[tuple[int, Ring]]) -> list[Ring]:
 
 def _resampled(points: np.ndarray, spacing: float) -> np.ndarray:
     """Points every `spacing` along a polyline, its ends included."""
-    arcs = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    arcs = arc_lengths(points)
     keep = np.r_[True, np.diff(arcs) > 0]  # repeated samples would stall the interpolation
     arcs, points = arcs[keep], points[keep]
     at = np.linspace(0.0, arcs[-1], max(2, math.ceil(arcs[-1] / spacing) + 1))

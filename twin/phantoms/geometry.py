@@ -46,6 +46,11 @@ class HalfEllipsoid:
 Primitive = Tube | Ball | HalfEllipsoid
 
 
+def arc_lengths(points: np.ndarray) -> np.ndarray:
+    """Arc length (n,) from the first point along a polyline (n, 3)."""
+    return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+
+
 def frames(points: np.ndarray) -> np.ndarray:
     """Parallel-transport frames (n, 3, 3) along a polyline: columns tangent, normal, binormal."""
     p = np.asarray(points, dtype=float)
