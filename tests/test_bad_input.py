@@ -95,6 +95,14 @@ SCENARIO_CASES = [
         edit(CLOSED, "settle_s = 5", "settle_s = 5\nnope = 1"),
         "unknown key 'control.nope'",
     ),
+    # pydantic's own words named the tag and printed the table, cut off
+    (
+        "misspelt control kind",
+        edit(CLOSED, 'kind = "closed_loop"', 'kind = "closedloop"'),
+        "'control.kind' is 'closedloop', not one of 'trajectory', 'field', 'currents', "
+        "'closed_loop', 'navigation'$",
+    ),
+    ("no control kind", edit(CLOSED, 'kind = "closed_loop"', ""), "missing key 'control.kind'"),
     ("bool calibrate", edit(CLOSED, "[sensors]", '[sensors]\ncalibrate_fbg = "no"'), "calibr"),
     ("nan twist", edit(CLOSED, "fbg_twist_deg = 15", "fbg_twist_deg = nan"), "fbg_twist_deg"),
     ("inf twist rate", edit(CLOSED, "= 0.3", "= inf"), "fbg_twist_rate"),

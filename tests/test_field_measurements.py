@@ -142,6 +142,8 @@ def _swapped(rows: list[str]) -> list[str]:
             "\n".join([_rows(80)[0], "# run 3", "", *_rows(80)[1:5], "1,2,3,4,5,6,7,8,nan"]),
             "row 8, column Bz_mT",  # the file's line: its comment and blank line count
         ),
+        # a spreadsheet in a decimal-comma locale: read as one unknown column before
+        ("\n".join(r.replace(",", ";") for r in _rows(80)), "separated by semicolons"),
     ],
     ids=[
         "missing",
@@ -156,6 +158,7 @@ def _swapped(rows: list[str]) -> list[str]:
         "cm",
         "repeated",
         "commented",
+        "semicolons",
     ],
 )
 def test_bad_probe_files_are_one_line_and_write_nothing(

@@ -157,6 +157,10 @@ def test_a_large_sweep_is_checked_in_a_pool_and_refused_by_its_first_bad_run(
             "log_uniform.duration_s: a log range needs low > 0",
         ),
         (
+            'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = []\n',
+            "'grid.duration_s' is empty — give it at least 1 value",
+        ),
+        (
             'scenario = "vertical_square_10mT.toml"\n[grid]\nduration_s = [nan]\n',
             "duration_s: give a list of finite",
         ),

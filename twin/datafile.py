@@ -107,6 +107,11 @@ def read_number_table(
         raise TwinError(f"{path} is empty — give a header row and one row per {row}")
     reader = csv.reader(line for _, line in numbered)
     header = [name.strip() for name in next(reader)]
+    if len(header) == 1 and (separator := _other_separator(header[0])):
+        raise TwinError(
+            f"{path}: its columns are separated by {separator}, not commas — save it as "
+            "comma-separated CSV"
+        )
     named = columns(header)
     rows = list(reader)
     lines = tuple(number for number, _ in numbered[1:])
@@ -135,6 +140,15 @@ def read_number_table(
                 )
             values[k, c] = value
     return NumberTable(data, header, values, lines), named
+
+
+def _other_separator(header: str) -> str:
+    """The separator a one-column header shows it was written with, if not a comma (a
+    spreadsheet set to a locale that writes decimal commas saves ';')."""
+    for separator, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "bars")):
+        if separator in header:
+            return name
+    return ""
 
 
 # m: positions a data file gives in mm that all lie this close together were written in

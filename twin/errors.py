@@ -25,6 +25,15 @@ def validation_message(
         return f"{source}: unknown key '{field}' — remove it or check its spelling"
     if kind == "missing":
         return f"{source}: missing key '{field}' — add it"
+    context = first.get("ctx", {})
+    if kind in ("union_tag_invalid", "union_tag_not_found"):  # a table's `kind` (the tag)
+        tag = field + "." + context["discriminator"].strip("'")  # pydantic quotes it
+        if kind == "union_tag_not_found":
+            return f"{source}: missing key '{tag}' — add it"
+        return f"{source}: '{tag}' is {context['tag']!r}, not one of {context['expected_tags']}"
+    if kind == "too_short" and not first["input"]:
+        least = context["min_length"]
+        return f"{source}: '{field}' is empty — give it at least {least} value{'s' * (least > 1)}"
     message = " ".join(first["msg"].split())
     if kind == "value_error":  # our own cross-field checks name their keys
         where = f"{field}: " if first["loc"] else ""
