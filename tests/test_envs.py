@@ -192,6 +192,18 @@ def test_a_health_failure_ends_the_episode_and_the_next_one_starts_clean(
     assert env.physics.time() == 0.0
 
 
+def test_a_failure_on_the_last_step_still_ends_with_discount_0() -> None:
+    # dm_control's time limit gave discount 1 on that step, as if the episode had not failed
+    env = load("heart", "A", **SHORT)
+    timestep, steps = env.reset(), 0
+    while steps < 19:  # of SHORT's 20
+        timestep, steps = env.step(np.zeros(4)), steps + 1
+    assert not timestep.last()
+    env.physics.loop.plant.data.qvel[:] = np.nan
+    timestep = env.step(np.zeros(4))
+    assert timestep.last() and env.physics.failure and timestep.discount == 0.0
+
+
 def test_a_field_the_coils_cannot_make_is_observed_as_made_and_saturated() -> None:
     # 100 mT along the tube: one pair's 20 A make ~55 mT there
     env = load("heart", "A", max_field_mT=100.0, time_limit_s=2.0)
@@ -260,6 +272,8 @@ def test_the_vertical_placement_hangs_the_tube_into_the_phantom() -> None:
         ("heart", "A", {"images": "yes"}, "images"),
         ("heart", "A", {"speed": 3.0}, "speed"),
         ("heart", "A", {"control_hz": 500.0}, "control_hz"),  # above the physics rate
+        # the actions cut it to 50 mT, and the autopilot steered with that unsaid
+        ("heart", "A", {"autopilot_field_mT": 150.0}, "above max_field_mT = 50"),
         ("heart", "A", {"control_hz": 30.0}, "33.3333 Hz (6 steps)"),  # 6.67 steps of 5 ms
         ("heart", "A", {"placement": "sideways"}, "placement"),
         ("heart", "A", {"time_limit_s": 0.01}, "time_limit_s"),

@@ -48,7 +48,12 @@ class NavigationEnv(control.Environment):
 
     def step(self, action: Any) -> TimeStep:
         self._check_open()
-        return super().step(action)
+        timestep = super().step(action)
+        # At the time limit dm_control gives discount 1 without asking the task: an episode
+        # that failed or succeeded on its last step ends with discount 0 all the same.
+        if timestep.last() and (ended := self._task.get_termination(self._physics)) is not None:
+            return timestep._replace(discount=ended)
+        return timestep
 
     def _check_open(self) -> None:
         if self._closed:  # the tip camera's GL context is gone: it failed deep in the renderer

@@ -101,6 +101,12 @@ class Options(BaseModel):
                 f"control_hz = {self.control_hz:g} Hz is not a whole number of "
                 f"{1e3 / physics_hz:g} ms physics steps — use {rates}"
             )
+        if self.autopilot_field_mT is not None and self.autopilot_field_mT > self.max_field_mT:
+            # the actions are clipped to max_field_mT: the autopilot would steer with less
+            raise ValueError(
+                f"autopilot_field_mT = {self.autopilot_field_mT:g} is above max_field_mT = "
+                f"{self.max_field_mT:g}, the action's bound — lower it or raise max_field_mT"
+            )
         period = self.control_period
         periods = self.time_limit_s / period
         if periods < 1:
