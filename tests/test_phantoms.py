@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -153,3 +155,63 @@ def test_bad_folders_are_one_line(tmp_path) -> None:
     with pytest.raises(TwinError, match="not a usable phantom folder") as error:
         load_phantom(broken)
     assert "\n" not in str(error.value)
+
+
+def _broken_copy(tmp_path: Path, edit: Callable[[Path], None]) -> Path:
+    folder = tmp_path / "artery"
+    shutil.copytree(library.PHANTOMS / "artery", folder)
+    edit(folder)
+    return folder
+
+
+def _replace_in_toml(old: str, new: str) -> Callable[[Path], None]:
+    def edit(folder: Path) -> None:
+        text = (folder / "phantom.toml").read_text()
+        assert re.search(old, text), old
+        (folder / "phantom.toml").write_text(re.sub(old, new, text, count=1))
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        # a scaled matrix: MuJoCo placed the walls by its rotation part, the targets and the
+        # routes went 30 mm elsewhere by the matrix itself, and nothing said so
+        (
+            _replace_in_toml(
+                r"(\[placements\.horizontal\]\nposition_mm = .*\n)rotation = .*",
+                r"\1rotation = [0.5, 0, 0, 0, 0.5, 0, 0, 0, 0.5]",
+            ),
+            "placements.horizontal.rotation is not a rotation",
+        ),
+        (
+            _replace_in_toml(
+                r"(\[entry\]\nposition_mm = .*\n)rotation = .*",
+                r"\1rotation = [-1, 0, 0, 0, 1, 0, 0, 0, 1]",
+            ),
+            "entry.rotation is not a rotation",  # a reflection
+        ),
+        (
+            _replace_in_toml(r"internal_end = \[[^\]]*\]", 'internal_end = ["far", 0, 0]'),
+            "targets_mm.internal_end must be 3 numbers",
+        ),
+        (lambda folder: (folder / "hulls.npz").unlink(), "hulls.npz is missing"),
+        (
+            lambda folder: (folder / "hulls.npz").write_text("not a zip"),
+            "hulls.npz is not a NumPy .npz archive",
+        ),
+        (
+            lambda folder: (folder / "centreline.csv").write_text("x\n1,2,far,4,0\n1,2,3,4,0\n"),
+            "centreline.csv: could not convert",
+        ),
+    ],
+    ids=["scaled-placement", "reflected-entry", "target-text", "no-hulls", "hulls-text", "csv"],
+)
+def test_a_broken_phantom_folder_names_what_is_broken(
+    tmp_path: Path, edit: Callable[[Path], None], message: str
+) -> None:
+    with pytest.raises(TwinError) as error:
+        load_phantom(_broken_copy(tmp_path, edit))
+    text = str(error.value)
+    assert message in text and "twin phantom import" in text and "\n" not in text, text

@@ -172,13 +172,20 @@ def load_phantom(name_or_path: str | Path) -> Phantom:
         if meta.get("format") != FORMAT:
             raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT}")
         visual = folder / meta["visual_mesh"]
-        if not visual.is_file():
-            raise ValueError(f"{meta['visual_mesh']} is missing")
-        with np.load(folder / "hulls.npz") as data:
-            hulls = tuple(np.asarray(data[k], dtype=float) for k in sorted(data.files))
+        for path in (visual, folder / "hulls.npz", folder / "centreline.csv"):
+            if not path.is_file():
+                raise ValueError(f"{path.name} is missing")
+        try:
+            with np.load(folder / "hulls.npz") as data:
+                hulls = tuple(np.asarray(data[k], dtype=float) for k in sorted(data.files))
+        except (ValueError, zipfile.BadZipFile):
+            raise ValueError("hulls.npz is not a NumPy .npz archive of arrays") from None
         if not hulls or any(h.ndim != 2 or h.shape[1] != 3 or len(h) < 4 for h in hulls):
             raise ValueError("hulls.npz holds no usable hulls")
-        rows = np.loadtxt(folder / "centreline.csv", delimiter=",", skiprows=1, ndmin=2)
+        try:
+            rows = np.loadtxt(folder / "centreline.csv", delimiter=",", skiprows=1, ndmin=2)
+        except ValueError as error:
+            raise ValueError(f"centreline.csv: {error}") from None
         if rows.shape[1] != 5 or len(rows) < 2:
             raise ValueError("centreline.csv needs x_mm,y_mm,z_mm,radius_mm,branch rows")
         names = tuple(meta["branches"])
@@ -188,8 +195,8 @@ def load_phantom(name_or_path: str | Path) -> Phantom:
         entry = meta["entry"]
         placements = {
             k: Placement(
-                np.asarray(v["position_mm"], dtype=float) * mm,
-                np.asarray(v["rotation"], dtype=float).reshape(3, 3),
+                _point(v["position_mm"], f"placements.{k}.position_mm") * mm,
+                _rotation(v["rotation"], f"placements.{k}.rotation"),
             )
             for k, v in meta.get("placements", {}).items()
         }
@@ -205,12 +212,42 @@ def load_phantom(name_or_path: str | Path) -> Phantom:
             radius=rows[:, 3] * mm,
             branch=branch,
             branch_names=names,
-            targets={k: np.asarray(v, dtype=float) * mm for k, v in meta["targets_mm"].items()},
-            entry_position=np.asarray(entry["position_mm"], dtype=float) * mm,
-            entry_rotation=np.asarray(entry["rotation"], dtype=float).reshape(3, 3),
+            targets={k: _point(v, f"targets_mm.{k}") * mm for k, v in meta["targets_mm"].items()},
+            entry_position=_point(entry["position_mm"], "entry.position_mm") * mm,
+            entry_rotation=_rotation(entry["rotation"], "entry.rotation"),
             placements=placements,
             metadata=meta,
         )
-    except (KeyError, ValueError, TypeError, OSError, zipfile.BadZipFile) as error:
+    except (KeyError, ValueError, TypeError, OSError) as error:
         what = f"missing key {error}" if isinstance(error, KeyError) else str(error)
-        raise TwinError(f"{where} is not a usable phantom folder: {what}") from None
+        raise TwinError(
+            f"{where} is not a usable phantom folder: {what} — restore it, or write it again "
+            "with `twin phantom import`"
+        ) from None
+
+
+def _point(value: object, key: str) -> np.ndarray:
+    """(3,) from phantom.toml's `key`, or a ValueError naming it."""
+    try:
+        point = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{key} must be 3 numbers, got {value!r}") from None
+    if point.shape != (3,) or not np.isfinite(point).all():
+        raise ValueError(f"{key} must be 3 finite numbers, got {value!r}")
+    return point
+
+
+def _rotation(value: object, key: str) -> np.ndarray:
+    """A 3×3 rotation from phantom.toml's 9 numbers (by rows), or a ValueError naming `key`:
+    MuJoCo places a body by a matrix's rotation part alone, so anything else would put the
+    walls where the targets and routes, computed with the matrix itself, are not."""
+    try:
+        matrix = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        matrix = np.zeros(0)
+    if matrix.shape != (9,) or not np.isfinite(matrix).all():
+        raise ValueError(f"{key} must be 9 finite numbers (a rotation matrix by rows)")
+    matrix = matrix.reshape(3, 3)
+    if not np.allclose(matrix.T @ matrix, np.eye(3), atol=1e-6) or np.linalg.det(matrix) < 0:
+        raise ValueError(f"{key} is not a rotation (orthonormal rows, determinant +1)")
+    return matrix
