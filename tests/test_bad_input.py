@@ -117,6 +117,17 @@ SCENARIO_CASES = [
         edit(NAVIGATION, "field_mT = 50 ", "field_mT = 500 "),
         "control.field_mT = 500 mT: on the way to target 'A' the coils make at most",
     ),
+    # the metrics merged the two into one target, reached or not
+    (
+        "twice the same target",
+        edit(NAVIGATION, 'targets = ["A", "B", "C"]', 'targets = ["A", "B", "A"]'),
+        "control.targets names 'A' twice",
+    ),
+    (
+        "hold longer than the run",
+        edit(NAVIGATION, 'targets = ["A", "B", "C"]', 'targets = ["A"]\nreached_hold_s = 40'),
+        r"control.reached_hold_s \(40 s\) is not shorter than the run \(30 s\)",
+    ),
     ("far centre", edit(CLOSED, "centre_mm = [-10, -10]", "centre_mm = [-70, 0]"), "centre_mm"),
     ("huge gain", edit(CLOSED, "kp_Nm_per_rad_s = 2.5e-3", "kp_Nm_per_rad_s = 10"), "kp_Nm"),
     ("fast vision", edit(CLOSED, "[sensors]", "[sensors]\nvision_rate_hz = 5000"), "vision_rate"),

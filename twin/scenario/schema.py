@@ -596,6 +596,17 @@ class Scenario(_Strict):
             raise ValueError(
                 "stage.schedule: in navigation the autopilot moves the stage — remove it"
             )
+        if len(set(control.targets)) < len(control.targets):
+            again = next(t for k, t in enumerate(control.targets) if t in control.targets[:k])
+            raise ValueError(
+                f"control.targets names '{again}' twice: each target is reached once, in the "
+                "order given — list it once"
+            )
+        if control.reached_hold_s >= self.duration_s:
+            raise ValueError(
+                f"control.reached_hold_s ({control.reached_hold_s:g} s) is not shorter than "
+                f"the run ({self.duration_s:g} s): no target could count as reached"
+            )
 
     def navigated(self) -> PhantomSection:
         """The [[phantom]] a navigation scenario's targets are in."""
