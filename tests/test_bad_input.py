@@ -11,12 +11,15 @@ import errno
 import os
 import re
 import signal
+import subprocess
+import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
 
-from twin.cli import run_cli
+from twin.cli import _interrupt, run_cli
 from twin.paths import CALIBRATION, SCENARIOS
 
 OPEN = (SCENARIOS / "vertical_square_15mT.toml").read_text()
@@ -363,17 +366,56 @@ def test_mujoco_warnings_become_held_warnings_not_a_log_in_the_users_folder(
     assert mujoco.get_mju_user_warning() is previous
 
 
-def test_ctrl_c_mid_run_says_aborted_and_leaves_nothing(
+@pytest.mark.parametrize(
+    ("signum", "code", "said"),
+    [(signal.SIGINT, 130, "aborted"), (signal.SIGTERM, 143, "terminated")],
+)
+def test_an_interrupted_run_says_so_and_leaves_nothing(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    signum: int,
+    code: int,
+    said: str,
+) -> None:
+    """The CLI library hands a Ctrl-C back as status 130, which used to pass silently; a
+    SIGTERM read as a Ctrl-C (130), and the output folders the run had made stayed."""
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # as `twin.cli.main` does
+    out = tmp_path / "new" / "deep"
+
+    def interrupt_once_running() -> None:
+        while not out.exists():  # the run has begun writing
+            time.sleep(0.05)
+        time.sleep(1.0)
+        os.kill(os.getpid(), signum)
+
+    threading.Thread(target=interrupt_once_running, daemon=True).start()
+    try:
+        status = run_cli(["run", str(SCENARIOS / "closed_line_rig_100Hz.toml"), "--out", str(out)])
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert status == code
+    assert capsys.readouterr().err.strip().splitlines()[-1] == said
+    assert not (tmp_path / "new").exists()  # neither the run's folder nor the ones it made
+
+
+def test_a_run_killed_mid_write_leaves_nothing_the_next_run_does_not_clear(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The CLI library hands a Ctrl-C back as status 130, which used to pass silently."""
-    timer = threading.Timer(3.0, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
-    try:
-        out = tmp_path / "out"
-        code = run_cli(["run", str(SCENARIOS / "closed_line_rig_100Hz.toml"), "--out", str(out)])
-    finally:
-        timer.cancel()
-    assert code == 130
-    assert capsys.readouterr().err.strip().splitlines()[-1] == "aborted"
-    assert not out.exists()  # the run wrote to a temporary folder, removed
+    """SIGKILL runs no cleanup: the killed run's temporary folder stayed for good, and a
+    rerun into the same folder left it there beside its own."""
+    scenario = tmp_path / "quick.toml"
+    scenario.write_text(edit(OPEN, "duration_s = 43", "duration_s = 6"))
+    out = tmp_path / "out"
+    twin = Path(sys.executable).with_name("twin")
+    killed = subprocess.Popen([twin, "run", str(scenario), "--out", str(out)])
+    while not list(out.glob(".*.tmp")) and killed.poll() is None:
+        time.sleep(0.01)
+    killed.kill()
+    assert killed.wait() == -signal.SIGKILL
+    assert list(out.glob(".*.tmp"))  # what it left
+    # a temporary folder whose writer still runs (this test) is not the rerun's to remove
+    live = out / f".vertical_square_15mT.{os.getpid()}.abcdefgh.tmp"
+    live.mkdir()
+    assert run_cli(["run", str(scenario), "--out", str(out)]) == 0
+    assert sorted(out.glob(".*.tmp")) == [live]
+    assert (out / "vertical_square_15mT" / "report.md").is_file()

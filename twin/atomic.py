@@ -16,6 +16,7 @@ import contextlib
 import fcntl
 import glob
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -36,7 +37,7 @@ def write_bytes(path: Path, data: bytes, overwrite: bool = False) -> None:
     check_replaceable(path, "file", overwrite)
     check_writable(path.parent)
     with _os_errors(path):
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_prefix(path), suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as handle:
                 handle.write(data)
@@ -56,7 +57,8 @@ def directory(path: Path, overwrite: bool = False) -> Iterator[Path]:
     check_replaceable(path, "folder", overwrite)
     check_writable(path.parent)
     with _os_errors(path):
-        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+        _discard_abandoned(path)
+        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=_prefix(path), suffix=".tmp"))
     try:
         with _os_errors(path):
             os.chmod(tmp, 0o777 & ~_umask())
@@ -89,12 +91,48 @@ def remove(path: Path) -> None:
 def discard_partial(path: Path) -> None:
     """Remove what a writer of `path` left half-written when its process died mid-write (the
     temporary siblings `write_bytes` and `directory` make); a finished `path` stays."""
-    for tmp in path.parent.glob(f".{glob.escape(path.name)}.{'?' * 8}.tmp"):  # mkstemp's names
-        if tmp.is_dir() and not tmp.is_symlink():
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
+    for tmp, _ in _temporaries(path):
+        _discard(tmp)
+
+
+def _prefix(path: Path) -> str:
+    """A temporary sibling's name begins with its writer's process id (`_discard_abandoned`)."""
+    return f".{path.name}.{os.getpid()}."
+
+
+def _temporaries(path: Path) -> Iterator[tuple[Path, int]]:
+    """`path`'s temporary siblings and the process ids of their writers."""
+    pattern = re.compile(rf"\.{re.escape(path.name)}\.(\d+)\.\w{{8}}\.tmp")  # mkstemp's names
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        if match := pattern.fullmatch(tmp.name):
+            yield tmp, int(match[1])
+
+
+def _discard_abandoned(path: Path) -> None:
+    """Remove the temporary siblings of `path` whose writer is no longer running on this
+    machine (killed mid-write: SIGKILL, or the machine went down): nothing else removes
+    them, and a user looking in the folder would find a half-written run."""
+    for tmp, pid in _temporaries(path):
+        if pid != os.getpid() and not _running(pid):
+            _discard(tmp)
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _discard(tmp: Path) -> None:
+    if tmp.is_dir() and not tmp.is_symlink():
+        shutil.rmtree(tmp, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
 
 
 def check_replaceable(path: Path, kind: str, overwrite: bool) -> None:
@@ -132,6 +170,21 @@ def check_replaceable(path: Path, kind: str, overwrite: bool) -> None:
             f"{path} holds {foreign} — move it out or choose another path (twin replaces only "
             "what it wrote)"
         )
+
+
+@contextlib.contextmanager
+def output_folder(folder: Path) -> Iterator[None]:
+    """`check_writable(folder)` for a block that writes into it: the folders it had to
+    create are removed again, if still empty, when the block fails or is interrupted."""
+    created = [p for p in (folder, *folder.parents) if not p.exists()]  # deepest first
+    check_writable(folder)
+    try:
+        yield
+    except BaseException:
+        for path in created:
+            with contextlib.suppress(OSError):  # not empty: something was written after all
+                path.rmdir()
+        raise
 
 
 def check_writable(folder: Path) -> None:

@@ -76,21 +76,21 @@ def run(
             f"two of the scenarios are named '{twice}' and would write the same folder "
             f"{out / twice} — give each its own name (or name each file once)"
         )
-    atomic.check_writable(out)
-    for p in prepared:
-        atomic.check_replaceable(out / p.scenario.name, "folder", overwrite=False)
-    results = []
-    for p in prepared:
-        result = run_prepared(p, out, progress)
-        results.append(result)
-        typer.echo(f"{result.scenario.name}: report {result.folder / 'report.md'}")
-        for problem in result.metrics["health"]["problems"]:
-            typer.echo(f"warning: {result.scenario.name}: {problem}", err=True)
-        for failure in result.failures:
-            typer.echo(f"FAILED {result.scenario.name}: {failure}", err=True)
-    if run_all:
-        atomic.write_text(out / "table2.md", table_two(results))
-        typer.echo(f"table: {out / 'table2.md'}")
+    with atomic.output_folder(out):
+        for p in prepared:
+            atomic.check_replaceable(out / p.scenario.name, "folder", overwrite=False)
+        results = []
+        for p in prepared:
+            result = run_prepared(p, out, progress)
+            results.append(result)
+            typer.echo(f"{result.scenario.name}: report {result.folder / 'report.md'}")
+            for problem in result.metrics["health"]["problems"]:
+                typer.echo(f"warning: {result.scenario.name}: {problem}", err=True)
+            for failure in result.failures:
+                typer.echo(f"FAILED {result.scenario.name}: {failure}", err=True)
+        if run_all:
+            atomic.write_text(out / "table2.md", table_two(results))
+            typer.echo(f"table: {out / 'table2.md'}")
     if any(r.failures for r in results):
         raise typer.Exit(1)
 
@@ -225,7 +225,11 @@ def main() -> None:
     sys.exit(run_cli(sys.argv[1:]))
 
 
+_SIGNALLED: list[int] = []  # the signal that ended the command, if one did
+
+
 def _interrupt(signum: int, frame: object) -> None:
+    _SIGNALLED.append(signum)
     raise KeyboardInterrupt
 
 
@@ -247,6 +251,7 @@ def run_cli(args: list[str]) -> int:
     Library warnings are held back: printed as one line each after a successful command,
     dropped when the command fails (the error line says all that matters)."""
     command = typer.main.get_command(app)
+    _SIGNALLED.clear()
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(_held(previous))
     with warnings.catch_warnings(record=True) as caught:
@@ -274,6 +279,9 @@ def run_cli(args: list[str]) -> int:
         finally:
             mujoco.set_mju_user_warning(previous)
     if code == 130:  # what it wrote is already cleaned up; its warnings do not matter now
+        if signal.SIGTERM in _SIGNALLED:  # as the shell reports a terminated command
+            typer.echo("terminated", err=True)
+            return 128 + signal.SIGTERM
         typer.echo("aborted", err=True)
         return 130
     for line in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
