@@ -131,6 +131,17 @@ SCENARIO_CASES = [
         edit(NAVIGATION, 'targets = ["A", "B", "C"]', 'targets = ["A"]\nreached_hold_s = 40'),
         r"control.reached_hold_s \(40 s\) is not shorter than the run \(30 s\)",
     ),
+    # both ran 30 s and missed every target with nothing wrong in their health
+    (
+        "phantom facing away",
+        edit(NAVIGATION, 'placement = "horizontal"', 'placement = "vertical"'),
+        "the phantom's entry on the way to target 'A' faces 90° off the tube's axis",
+    ),
+    (
+        "phantom behind the tip",
+        edit(NAVIGATION, 'placement = "horizontal"', "position_mm = [-60, 0, 0]"),
+        "the tube's tip at rest is 6.9 mm past the phantom's entry .* outside the lumen",
+    ),
     ("far centre", edit(CLOSED, "centre_mm = [-10, -10]", "centre_mm = [-70, 0]"), "centre_mm"),
     ("huge gain", edit(CLOSED, "kp_Nm_per_rad_s = 2.5e-3", "kp_Nm_per_rad_s = 10"), "kp_Nm"),
     ("fast vision", edit(CLOSED, "[sensors]", "[sensors]\nvision_rate_hz = 5000"), "vision_rate"),

@@ -4,6 +4,7 @@ before anything runs: each failure names the scenario key to change."""
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
@@ -102,4 +103,32 @@ def check_currents_within_limits(config: Schedule, limits: np.ndarray) -> None:
         raise TwinError(
             f"control.points row {row + 1}: {rows[row, 1 + pair]:g} A on pair {pair + 1} "
             f"exceeds its {limits[pair]:g} A limit — lower it"
+        )
+
+
+# Beyond this angle between the entry's axis and the tube's, pushing the stage slides the tube
+# across the entry rather than into it.
+MAX_ENTRY_ANGLE_DEG = 60.0
+
+
+def check_way_in(route: Route, tip: np.ndarray, tube_axis: np.ndarray) -> None:
+    """Refuse a navigation whose phantom the stage cannot push the tube into: its entry faces
+    away from the tube's axis, or the tip at rest (`tip`, m) is already past the entry and
+    outside the lumen, so that inserting slides it by the phantom. Either ran to the end of
+    the run, every target missed, with nothing wrong in its health."""
+    angle = math.degrees(math.acos(min(1.0, float(route.tangent_at(0.0) @ tube_axis))))
+    where = f"the phantom's entry on the way to target '{route.target}'"
+    if angle > MAX_ENTRY_ANGLE_DEG:
+        raise TwinError(
+            f"{where} faces {angle:.0f}° off the tube's axis: the stage cannot push the tube "
+            "in — give the phantom its placement for this configuration, or turn it "
+            "(phantom.orientation_deg)"
+        )
+    s, off = route.project(tip)
+    past = s - route.arcs[1]  # the route's second point is the entry
+    if past > 0 and off > route.lumen_at(s):
+        raise TwinError(
+            f"the tube's tip at rest is {1e3 * past:.1f} mm past {where}, "
+            f"{1e3 * off:.1f} mm off its centreline, outside the lumen — move the phantom "
+            "forward (phantom.position_mm) or retract the stage (stage.start_mm)"
         )

@@ -9,7 +9,7 @@ from twin.model.mjcf import STAGE_STROKE
 from twin.navigation.autopilot import Autopilot
 from twin.navigation.replay import Recording, ReplayDriver
 from twin.navigation.route import Route, route_to
-from twin.scenario.checks import check_route_fields
+from twin.scenario.checks import check_route_fields, check_way_in
 from twin.scenario.fused import (
     control_period_of,
     fibre_sensor,
@@ -65,6 +65,7 @@ def build_navigation(
     assert isinstance(scenario.control, Navigation) and scenario.stage is not None
     s = scenario.sensors
     routes = routes_of(parts, scenario)  # an unknown target is refused here, whoever steers
+    check_way_in(routes[0], parts.plant.state().tip_position, parts.mount(scenario)[1][:, 0])
     if controller is None and recording is None:  # the autopilot's field, along its routes
         check_route_fields(scenario.control.field_mT, parts.field_map, routes, parts.limits)
     stage = StageSensor(StageSensorConfig(rate_hz=s.fbg_rate_hz, seed=scenario.mismatch.seed + 2))
