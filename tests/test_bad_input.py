@@ -267,6 +267,30 @@ def test_a_rerun_keeps_what_the_user_added_to_or_changed_in_twins_folder(
     assert (folder / "report.md").read_text().startswith("# vertical_square_15mT")
 
 
+def test_a_file_the_user_adds_while_a_rerun_runs_is_kept_and_so_are_the_runs_outputs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The folder was checked when the run began, and replaced whole at its end: a file put
+    into it meanwhile was deleted, with exit status 0."""
+    path = tmp_path / "quick.toml"
+    path.write_text(edit(OPEN, "duration_s = 43", "duration_s = 6"))
+    out = tmp_path / "out"
+    args = ["run", str(path), "--out", str(out), "--no-progress"]
+    assert run_cli(args) == 0
+    folder = out / "vertical_square_15mT"
+
+    def add_a_file_once_running() -> None:
+        while not list(out.glob(".*.tmp")):  # the rerun is writing its replacement
+            time.sleep(0.01)
+        (folder / "notes.txt").write_text("mine")
+
+    threading.Thread(target=add_a_file_once_running, daemon=True).start()
+    line = refused(capsys, args, "notes.txt, which twin did not write")
+    assert f"outputs are in {out / 'vertical_square_15mT-2'} instead" in line
+    assert (folder / "notes.txt").read_text() == "mine"
+    assert (out / "vertical_square_15mT-2" / "report.md").is_file()
+
+
 def test_a_file_of_twins_the_user_put_their_own_in_place_of_is_kept(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import glob
+import itertools
 import os
 import re
 import shutil
@@ -65,6 +66,16 @@ def directory(path: Path, overwrite: bool = False) -> Iterator[Path]:
         yield tmp
         with _os_errors(path):
             _write_contents(tmp)
+            # again: a user may have put a file into the old folder while the block ran
+            changed = "" if overwrite else _changed_since_checked(path)
+            if changed:
+                kept = _free_sibling(path)
+                os.replace(tmp, kept)
+                _record(kept)
+                raise TwinError(
+                    f"{path} was left as it is: {changed} while this ran — its outputs are in "
+                    f"{kept} instead"
+                )
             if path.exists():
                 shutil.rmtree(path)
             os.replace(tmp, path)
@@ -72,6 +83,23 @@ def directory(path: Path, overwrite: bool = False) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _changed_since_checked(path: Path) -> str:
+    """Why the folder `path`, found replaceable when a write began, no longer is ("" if it
+    still is)."""
+    try:
+        check_replaceable(path, "folder", overwrite=False)
+    except TwinError:
+        foreign = _foreign_contents(path) if path.is_dir() else ""
+        return f"it gained {foreign}" if foreign else "it is no longer a folder of twin's"
+    return ""
+
+
+def _free_sibling(path: Path) -> Path:
+    """`path` with the first free suffix -2, -3, ...: where outputs go that may not replace it."""
+    siblings = (path.with_name(f"{path.name}-{k}") for k in itertools.count(2))
+    return next(sibling for sibling in siblings if not sibling.exists())
 
 
 def remove(path: Path) -> None:
