@@ -113,6 +113,11 @@ def _scaled(rows: list[str], columns: slice, factor: float) -> list[str]:
     return out
 
 
+def _wild(row: str) -> str:
+    """The row with Bz_mT reading 1000."""
+    return ",".join([*row.split(",")[:8], "1000"])
+
+
 def _swapped(rows: list[str]) -> list[str]:
     """The rows with Bx and By exchanged: |B| is unchanged, its direction is not."""
     out = [rows[0]]
@@ -142,6 +147,11 @@ def _swapped(rows: list[str]) -> list[str]:
             "\n".join([_rows(80)[0], "# run 3", "", *_rows(80)[1:5], "1,2,3,4,5,6,7,8,nan"]),
             "row 8, column Bz_mT",  # the file's line: its comment and blank line count
         ),
+        # one wild row among 79 good ones: it fitted with exit 0, held out 75 % wrong
+        (
+            "\n".join([*_rows(80)[:8], _wild(_rows(80)[8]), *_rows(80)[9:]]),
+            "row 9: Bz_mT = 1000 where the coils make",
+        ),
         # a spreadsheet in a decimal-comma locale: read as one unknown column before
         ("\n".join(r.replace(",", ";") for r in _rows(80)), "separated by semicolons"),
     ],
@@ -158,6 +168,7 @@ def _swapped(rows: list[str]) -> list[str]:
         "cm",
         "repeated",
         "commented",
+        "wild-row",
         "semicolons",
     ],
 )

@@ -34,6 +34,8 @@ MAX_FIELD_RATIO = 2.0
 # cos of the median angle allowed between a reading and the coils' field there: a probe a few
 # degrees off reads 0.99; swapped axes, a reversed pair or another frame read far less
 MIN_FIELD_COSINE = 0.9
+# T: a row may miss the coils' field by as much as that field, or by this where it is weaker
+MIN_ROW_DEVIATION = 2e-3
 
 
 @dataclass(frozen=True)
@@ -81,18 +83,24 @@ def read_probe_data(path: Path, coils: CoilSystem) -> ProbeData:
             f"exceeds its {coils.current_limits[pair]:g} A limit — currents must be in A"
         )
     fields = table[:, 6:] * 1e-3
-    _check_units(path, coils, positions, table[:, 3:6], fields)
+    _check_units(path, coils, positions, table[:, 3:6], fields, read.lines)
     check_repeats(path, table[:, :6], read.lines, "position and currents")
     return ProbeData(Path(path), hashlib.sha256(data).hexdigest(), positions, table[:, 3:6], fields)
 
 
 def _check_units(
-    path: Path, coils: CoilSystem, positions: np.ndarray, currents: np.ndarray, fields: np.ndarray
+    path: Path,
+    coils: CoilSystem,
+    positions: np.ndarray,
+    currents: np.ndarray,
+    fields: np.ndarray,
+    lines: tuple[int, ...],
 ) -> None:
     """A probe in the wrong units fits as well as one in the right ones (the fit only scales),
     so the map would be wrong everywhere: positions must cover the workspace as mm do, and
     the fields be what the coils make at those currents (their Biot–Savart model, to a
-    factor of 2: the map is fitted to correct it by a few percent, not by orders)."""
+    factor of 2: the map is fitted to correct it by a few percent, not by orders). Each
+    row too: one reading off by more than the field itself bends the whole map."""
     span = 2 * coils.workspace_radius
     spread = float(np.ptp(positions, axis=0).max())
     if spread < MIN_COVERAGE * span:
@@ -123,6 +131,16 @@ def _check_units(
             f"{path}: the probe's field points {angle:.0f}° "
             "(median) from the field the coils make at these positions and currents — check "
             "that Bx/By/Bz_mT are the coils' x/y/z axes and each pair's current sign"
+        )
+    miss = np.linalg.norm(fields - made, axis=1)
+    allowed = np.maximum(np.linalg.norm(made, axis=1), MIN_ROW_DEVIATION)
+    if (miss > allowed).any():
+        row = int(np.argmax(miss / allowed))
+        column = int(np.argmax(np.abs(fields[row] - made[row])))
+        raise TwinError(
+            f"{path} row {lines[row]}: {FIELD[column]} = {1e3 * fields[row, column]:.4g} where "
+            f"the coils make {1e3 * made[row, column]:.3g} mT — a reading this far off bends "
+            "the whole map: check it or drop the row"
         )
 
 
