@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from twin import atomic
-from twin.paths import SCENARIOS
+from twin.paths import ASSETS, SCENARIOS
 
 TWIN = [sys.executable, "-m", "twin.cli"]
 HEADLINE = SCENARIOS / "vertical_square_15mT.toml"
@@ -114,6 +114,28 @@ def test_stiffer_plant_bends_less_and_the_error_grows(tmp_path: Path) -> None:
     assert stiff_dd > 20 * nominal_dd
     assert stiff_model == nominal_model  # the model keeps the nominal design
     assert 0 < stiff_plant < nominal_plant  # the stiffer plant bends less
+
+
+def test_flexures_held_on_stops_where_they_yield_are_trouble(tmp_path: Path) -> None:
+    """A design with FoS < 1 sat on its stops for a whole run with a healthy report."""
+    problems = {}
+    for strength in ("345", "10"):  # MPa; σ_max on the stops is 48 MPa
+        design = tmp_path / f"yield{strength}.toml"
+        text = (ASSETS / "designs" / "long.toml").read_text()
+        design.write_text(
+            text.replace("yield_strength_MPa = 345", f"yield_strength_MPa = {strength}")
+        )
+        path = short_scenario(tmp_path, name=f"y{strength}", manipulator=f'"{design}"')
+        out = twin("run", str(path), "--out", str(tmp_path / "out"), "--no-progress")
+        assert out.returncode == 0, out.stderr
+        health = json.loads((tmp_path / "out" / f"y{strength}" / "metrics.json").read_text())[
+            "health"
+        ]
+        assert health["on_stop_fraction"] > 0.5
+        problems[strength] = health["problems"]
+    assert not any("yield" in p for p in problems["345"])
+    said = "where they yield: the design's factor of safety there is 0.21"
+    assert any(said in p for p in problems["10"]), problems["10"]
 
 
 def test_declared_tolerance_failure_exits_non_zero(tmp_path: Path) -> None:

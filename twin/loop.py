@@ -259,6 +259,8 @@ class Health:
     rates: dict[str, float] = field(default_factory=dict)  # effective, Hz, by stage
     worst_wall_depth: float = 0.0  # m, deepest tube-wall penetration on any physics step
     walls: Walls = field(default_factory=lambda: Walls())
+    # the plant's flexures' factor of safety on their stops (Eq. 4): below 1 they yield there
+    stop_safety: float = math.inf
 
     def problems(self) -> list[str]:
         """Why the run is not to be trusted, one phrase each; empty when it is healthy."""
@@ -276,6 +278,12 @@ class Health:
             )
         if self.past_stop_ticks:
             found.append(f"flexures past their stops on {self.past_stop_ticks} ticks")
+        if self.on_stop_ticks and self.stop_safety < 1:
+            found.append(
+                f"flexures on their stops on {self.on_stop_ticks} of {self.ticks} ticks, where "
+                f"they yield: the design's factor of safety there is {self.stop_safety:.2f} "
+                "(Eq. 4)"
+            )
         if self.worst_wall_depth > self.walls.depth_limit:
             found.append(
                 f"the tube went {1e3 * self.worst_wall_depth:.2f} mm into a wall (limit "
@@ -324,6 +332,7 @@ class SimLoop:
         stop_on_divergence: bool = True,
         keep_samples: int | None = None,
         walls: Walls | None = None,
+        stop_safety: float = math.inf,
     ) -> None:
         self.plant = plant
         self.estimator = estimator
@@ -332,6 +341,7 @@ class SimLoop:
         self.stop_on_divergence = stop_on_divergence
         self.keep_samples = keep_samples
         self.walls = walls or Walls()
+        self.stop_safety = stop_safety  # see `Health.stop_safety`
         self._control_steps = period_steps(control_hz, plant.timestep, "the control rate")
         self._periods = [
             (s, period_steps(s.rate_hz, plant.timestep, f"the {s.channel.name} rate"))
@@ -383,7 +393,7 @@ class SimLoop:
         self.samples: MutableSequence[Sample] = (
             [] if self.keep_samples is None else deque(maxlen=self.keep_samples)
         )
-        self.health = Health(rates=self.rates, walls=self.walls)
+        self.health = Health(rates=self.rates, walls=self.walls, stop_safety=self.stop_safety)
 
     def run(self, duration: float, on_sample: Callable[[Sample], None] | None = None) -> bool:
         """Advance by `duration` seconds of simulated time; False if the plant blew up."""

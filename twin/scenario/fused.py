@@ -75,4 +75,5 @@ def fused_loop(
         stop_on_divergence=scenario.fusion.on_divergence == "stop",
         keep_samples=keep_samples,
         walls=parts.walls,
+        stop_safety=parts.stop_safety,
     )

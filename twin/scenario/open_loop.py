@@ -43,6 +43,7 @@ def build_open_loop(parts: Parts, scenario: Scenario) -> SimLoop:
         scenario.rates.control_hz,
         parts.cameras,
         walls=parts.walls,
+        stop_safety=parts.stop_safety,
     )
 
 

@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from twin.design import Design, load_design
+from twin.design.mechanics import mechanics
 from twin.errors import TwinError
 from twin.field import BiotSavartField, CoilSystem, FieldSource, load_calibration, load_coils
 from twin.loop import Walls, period_steps
@@ -42,6 +43,7 @@ class Parts:
     cameras: tuple[TipCamera | RenderedStereo, ...]  # rendering sensors, already in the scene
     phantoms: tuple[PhantomPart, ...]  # as placed in the scene, in the scenario's order
     model_parameters: ModelParameters  # the scenario's [model]: what the twin believes
+    stop_safety: float  # the plant's flexures' factor of safety on their stops (Eq. 4)
 
     def quasi_static(self, scenario: Scenario) -> QuasiStaticModel:
         """A fresh quasi-static model as the twin believes the rig: the nominal chain with
@@ -67,7 +69,8 @@ def build_parts(scenario: Scenario) -> Parts:
     coils = load_coils()
     field_map = load_calibration()
     m = scenario.mismatch
-    chain = build_chain(m.plant_design(design), scenario.magnets, m.magnet_offset_mm * 1e-3)
+    plant_design = m.plant_design(design)
+    chain = build_chain(plant_design, scenario.magnets, m.magnet_offset_mm * 1e-3)
     rest = QuasiStaticModel(
         chain,
         scenario.fidelity,
@@ -120,7 +123,16 @@ def build_parts(scenario: Scenario) -> Parts:
         force_limit=scenario.contact.force_limit_N,
     )
     return Parts(
-        design, nominal, plant, field_map, coils, walls, cameras, tuple(phantoms), model_parameters
+        design,
+        nominal,
+        plant,
+        field_map,
+        coils,
+        walls,
+        cameras,
+        tuple(phantoms),
+        model_parameters,
+        mechanics(plant_design).factor_of_safety,
     )
 
 
