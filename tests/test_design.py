@@ -136,4 +136,9 @@ def test_unknown_key_and_missing_file(tmp_path) -> None:
         [*TWIN, "design", str(tmp_path / "nope.toml")], capture_output=True, text=True
     )
     assert out.returncode == 2 and "does not exist" in out.stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["extra.toml"]  # nothing written
+    # a misspelt key: it was named as the key it should have been, missing
+    misspelt = tmp_path / "misspelt.toml"
+    misspelt.write_text(load_text("long").replace("length_mm = 70", "length_m = 70", 1))
+    out = subprocess.run([*TWIN, "design", str(misspelt)], capture_output=True, text=True)
+    assert out.returncode == 2 and "unknown key 'tube.length_m'" in out.stderr, out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["extra.toml", "misspelt.toml"]

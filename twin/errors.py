@@ -17,7 +17,9 @@ def validation_message(
 ) -> str:
     """One line naming the first offending field of a pydantic validation failure, as the
     file spells it (with `schema`, a tagged union's tag is left out of the key)."""
-    first = error.errors()[0]
+    errors = error.errors()
+    # a misspelt key is reported twice: unknown as written, missing as meant — name the first
+    first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     loc = first["loc"] if schema is None else _as_written(first["loc"], schema)
     field = ".".join(str(part) for part in loc) or "(top level)"
     kind = first["type"]
