@@ -142,6 +142,13 @@ SCENARIO_CASES = [
         edit(NAVIGATION, 'placement = "horizontal"', "position_mm = [-60, 0, 0]"),
         "the tube's tip at rest is 6.9 mm past the phantom's entry .* outside the lumen",
     ),
+    # each ran as if the other were not there, with a healthy report
+    (
+        "overlapping phantoms",
+        edit(NAVIGATION, 'targets = ["A", "B", "C"]', 'targets = ["A"]\nphantom = "heart"')
+        + '[[phantom]]\nname = "artery"\nplacement = "horizontal"\n',
+        "phantoms 'heart' and 'artery' overlap at",
+    ),
     ("far centre", edit(CLOSED, "centre_mm = [-10, -10]", "centre_mm = [-70, 0]"), "centre_mm"),
     ("huge gain", edit(CLOSED, "kp_Nm_per_rad_s = 2.5e-3", "kp_Nm_per_rad_s = 10"), "kp_Nm"),
     ("fast vision", edit(CLOSED, "[sensors]", "[sensors]\nvision_rate_hz = 5000"), "vision_rate"),

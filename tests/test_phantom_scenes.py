@@ -193,3 +193,19 @@ def test_contact_limits_without_a_phantom_are_refused(
     capsys.readouterr()
     assert run_cli(["run", str(scenario(tmp_path, body)), "--out", str(tmp_path)]) == 2
     assert "add a [[phantom]]" in capsys.readouterr().err
+
+
+def test_two_phantoms_apart_share_the_scene_and_overlapping_ones_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    heart = (
+        '[[phantom]]\nname = "heart"\nposition_mm = [-30, {y}, 0]\norientation_deg = [0, 0, 0]\n'
+    )
+    loop = build_loop(load_scenario(scenario(tmp_path, ARTERY + heart.format(y=25))))
+    model = loop.plant.model
+    hulls = {model.geom(phantom_names.hull_geom(name, 0)).id for name in ("artery", "heart")}
+    assert len(hulls) == 2  # both phantoms' colliders are in the scene
+    capsys.readouterr()  # the heart moved onto the artery: each ran as if the other were not
+    path = scenario(tmp_path, ARTERY + heart.format(y=0), name="overlap")
+    assert run_cli(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "phantoms 'artery' and 'heart' overlap at" in capsys.readouterr().err

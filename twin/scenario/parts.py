@@ -4,11 +4,13 @@ composed of the tube, its mount and stage, and the phantoms."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from twin.design import Design, load_design
 from twin.design.mechanics import mechanics
@@ -98,6 +100,9 @@ def build_parts(scenario: Scenario) -> Parts:
     stage = scenario.stage.drive() if scenario.stage is not None else StageDrive()
     for section, part in zip(scenario.phantom, phantoms, strict=True):
         check_in_workspace(section.label, part.world(np.concatenate(part.phantom.hulls)), coils)
+    labelled = list(zip((section.label for section in scenario.phantom), phantoms, strict=True))
+    for (label, part), (other_label, other) in itertools.combinations(labelled, 2):
+        check_apart(label, part, other_label, other)
     bodies = {
         phantom_names.body(part.phantom.name): section.label
         for section, part in zip(scenario.phantom, phantoms, strict=True)
@@ -144,6 +149,30 @@ def check_in_workspace(label: str, points: np.ndarray, coils: CoilSystem) -> Non
             f"phantom '{label}' reaches ({far[0]:.1f}, {far[1]:.1f}, {far[2]:.1f}) mm, outside "
             f"the {coils.name} workspace — move it (phantom.position_mm or its placement)"
         )
+
+
+# m a wall may reach into another phantom's before they count as one inside the other
+OVERLAP_TOLERANCE = 0.1e-3
+
+
+def check_apart(label: str, part: PhantomPart, other_label: str, other: PhantomPart) -> None:
+    """Refuse two phantoms whose walls overlap: each would run as if the other were not there
+    (a hull vertex of either inside a hull of the other, by more than OVERLAP_TOLERANCE)."""
+    for a, b in ((part, other), (other, part)):
+        points = a.world(np.concatenate(a.phantom.hulls))
+        for hull in b.phantom.hulls:
+            corners = b.world(hull)
+            near = np.all((points >= corners.min(axis=0)) & (points <= corners.max(axis=0)), axis=1)
+            if not near.any():
+                continue
+            faces = ConvexHull(corners).equations  # n·x + d ≤ 0 inside, |n| = 1
+            depth = -(points[near] @ faces[:, :3].T + faces[:, 3]).max(axis=1)
+            if depth.max() > OVERLAP_TOLERANCE:
+                x, y, z = 1e3 * points[near][np.argmax(depth)]
+                raise TwinError(
+                    f"phantoms '{label}' and '{other_label}' overlap at ({x:.1f}, {y:.1f}, "
+                    f"{z:.1f}) mm — place them apart (phantom.position_mm)"
+                )
 
 
 def check_clear_at_rest(
