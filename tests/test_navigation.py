@@ -18,7 +18,7 @@ from twin.field import load_calibration
 from twin.loop import Readings
 from twin.model.chain import build_chain
 from twin.model.mjcf import mount_rotation
-from twin.navigation.metrics import scenario_routes
+from twin.navigation.metrics import progress_in_lumen, scenario_routes
 from twin.navigation.progress import reached_targets
 from twin.navigation.replay import Recording, load_recording
 from twin.navigation.route import route_to
@@ -76,6 +76,16 @@ def test_a_target_a_hair_off_its_centreline_sample_leaves_no_stub_to_aim_along()
     along = [route.progress(p) for p in route.points]
     assert np.all(np.diff(along) > 0)
     assert np.linalg.norm(np.diff(route.points, axis=0), axis=1).min() > 0.1e-3
+
+
+def test_progress_counts_only_a_tip_inside_the_lumen() -> None:
+    """A tube that slid under the phantom read 43 % of the way along its route."""
+    route = route_to(placed(load_phantom("artery"), "horizontal"), "internal_end")
+    half = route.point_at(route.length / 2)
+    assert progress_in_lumen(route, np.array([half])) == pytest.approx(0.5, abs=0.01)
+    beneath = half - np.array([0.0, 0.0, 0.03])  # 30 mm under it, outside the wall
+    assert progress_in_lumen(route, np.array([beneath])) == 0.0
+    assert progress_in_lumen(route, np.array([beneath, route.points[0]])) == 0.0
 
 
 def test_a_target_outside_the_lumen_is_refused() -> None:

@@ -15,6 +15,7 @@ from twin.navigation.route import Route, route_to
 from twin.scenario.schema import Navigation, Scenario
 
 MM = 1e3
+LUMEN_SLACK = 1e-3  # m beyond the lumen's clearance a tip still counts as inside
 
 
 def scenario_routes(scenario: Scenario) -> list[Route]:
@@ -45,14 +46,15 @@ def navigation_metrics(
         }
         for t in states
     ]
-    progress = [max((route.progress(p) for p in tips), default=0.0) for route in routes]
+    progress = [progress_in_lumen(route, tips) for route in routes]
     return {
         "targets": targets,
         "success_rate": sum(t["reached"] for t in targets) / len(targets),
         "reached_mm": c.reached_mm,
         "reached_hold_s": c.reached_hold_s,
         "path_length_mm": float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum() * MM),
-        # how far along each target's route (entry approach to target) the tip got, 0..1
+        # how far along each target's route (entry approach to target) the tip got inside
+        # the lumen, 0..1
         "path_ratio": float(np.mean(progress)),
         "wall_force_N": {
             "max": float(force.max()),
@@ -62,6 +64,18 @@ def navigation_metrics(
         "stage_travel_mm": float(np.abs(np.diff(stage)).sum() * MM),
         "collider": health.walls.representation,
     }
+
+
+def progress_in_lumen(route: Route, tips: np.ndarray) -> float:
+    """The furthest progress along `route` of the tips (n, 3) that were inside its lumen
+    (within LUMEN_SLACK of its clearance): a tip beside or under the phantom projects onto
+    the route all the same, and read as 43 % of the way in for a tube that never entered."""
+    best = 0.0
+    for tip in tips:
+        s, off = route.project(tip)
+        if off <= route.lumen_at(s) + LUMEN_SLACK:
+            best = max(best, route.progress(tip))
+    return best
 
 
 def missed_targets(metrics: dict[str, Any]) -> list[str]:
