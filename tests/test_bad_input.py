@@ -129,7 +129,7 @@ SCENARIO_CASES = [
     (
         "hold longer than the run",
         edit(NAVIGATION, 'targets = ["A", "B", "C"]', 'targets = ["A"]\nreached_hold_s = 40'),
-        r"control.reached_hold_s \(40 s\) is not shorter than the run \(30 s\)",
+        r"control.reached_hold_s \(40 s\) is longer than the run \(30 s\)",
     ),
     # both ran 30 s and missed every target with nothing wrong in their health
     (
