@@ -92,8 +92,8 @@ def report_lines(metrics: dict[str, Any]) -> list[str]:
         f"{100 * nav['success_rate']:.0f} % of targets reached "
         f"(within {nav['reached_mm']:g} mm for {nav['reached_hold_s']:g} s); path "
         f"{nav['path_length_mm']:.1f} mm, progress along the routes {nav['path_ratio']:.2f}, "
-        f"stage travel {nav['stage_travel_mm']:.1f} mm; wall force max {force['max']:.3f} N, "
-        f"mean {force['mean']:.3f} N, above the limit on "
+        f"stage travel {nav['stage_travel_mm']:.1f} mm; wall force at the control ticks: max "
+        f"{force['max']:.3f} N, mean {force['mean']:.3f} N, above the limit on "
         f"{100 * force['above_limit_fraction']:.1f} % of ticks ({nav['collider']}).",
         "",
         "| target | reached | at (s) | closest (mm) |",

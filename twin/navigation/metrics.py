@@ -41,7 +41,8 @@ def navigation_metrics(
         {
             "name": t.name,
             "reached": t.reached,
-            "time_s": t.time,
+            # to the ns: MuJoCo's time, summed step by step, reads 15.250000000000984
+            "time_s": None if t.time is None else round(t.time, 9),
             "closest_mm": t.closest * MM if len(tips) else float("nan"),
         }
         for t in states

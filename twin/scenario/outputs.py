@@ -195,10 +195,11 @@ def write_report(
         force = wall["force_N"]
         lines += [
             "",
-            f"Wall contact ({wall['representation']}): force max {force['max']:.3f} N, mean "
-            f"{force['mean']:.3f} N, above {wall['force_limit_N']:g} N on "
-            f"{100 * force['above_limit_fraction']:.1f} % of ticks; deepest penetration "
-            f"{wall['max_penetration_mm']:.3f} mm (limit {wall['penetration_limit_mm']:g} mm). "
+            f"Wall contact ({wall['representation']}): force at the control ticks max "
+            f"{force['max']:.3f} N, mean {force['mean']:.3f} N, above {wall['force_limit_N']:g} "
+            f"N on {100 * force['above_limit_fraction']:.1f} % of ticks; deepest penetration on "
+            f"any physics step {wall['max_penetration_mm']:.3f} mm (limit "
+            f"{wall['penetration_limit_mm']:g} mm). "
             "The walls push from a contact margin before the surfaces meet, so a force comes "
             "with no penetration.",
         ]
@@ -208,7 +209,7 @@ def write_report(
         "",
         *health_lines(health),
         "",
-        "Tolerances: " + ("; ".join(failures) if failures else "all met (or none declared)"),
+        "Tolerances: " + _tolerances_said(scenario, failures),
         "",
     ]
     if scenario.outputs.plots:
@@ -425,3 +426,10 @@ def plot_tip_paths(path: Path, samples: Sequence[Sample], scenario: Scenario) ->
     ax.set_title(f"{scenario.name}: tip paths")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+def _tolerances_said(scenario: Scenario, failures: list[str]) -> str:
+    declared = [k for k, v in scenario.tolerances.model_dump().items() if v is not None]
+    if failures:
+        return "; ".join(failures)
+    return f"all met ({', '.join(declared)})" if declared else "none declared"
