@@ -62,7 +62,12 @@ def edit(text: str, old: str, new: str) -> str:
 SCENARIO_CASES = [
     ("dotdot name", edit(OPEN, 'name = "vertical_square_15mT"', 'name = ".."'), "'name'"),
     ("dot name", edit(OPEN, 'name = "vertical_square_15mT"', 'name = "."'), "'name'"),
-    ("path name", edit(OPEN, 'name = "vertical_square_15mT"', 'name = "a/b"'), "'name'"),
+    # it printed the regular expression
+    (
+        "path name",
+        edit(OPEN, 'name = "vertical_square_15mT"', 'name = "a/b"'),
+        "'name' = 'a/b' must start with a letter or digit and hold only letters, digits",
+    ),
     ("long name", edit(OPEN, 'name = "vertical_square_15mT"', f'name = "{"a" * 300}"'), "'name'"),
     ("string int", edit(OPEN, "magnets = 2", 'magnets = "2"'), "'magnets'"),
     ("bool int", edit(OPEN, "magnets = 2", "magnets = true"), "'magnets'"),
@@ -185,9 +190,10 @@ def test_a_bad_scenario_is_refused_in_one_line(
 @pytest.mark.parametrize(
     ("args", "pattern"),
     [
-        (["frobnicate"], "valid commands: design, run"),
+        (["frobnicate"], "No such command 'frobnicate' — valid commands: design, run"),
         (["run", "--bogus"], "--bogus — valid options: --all, --out"),
-        (["view", "--port", "abc"], "--port"),
+        (["view", "--port", "abc"], "'--port'.* — see twin view --help$"),
+        (["design"], "Missing argument 'name_or_file' — see twin design --help$"),
         (["field", "fit", "--out"], "--out"),
         (["field", "fit", "--probe-noise-mT", "nan", "--out", "x.json"], "--probe-noise-mT"),
         (["field", "fit", "--position-error-mm", "inf", "--out", "x.json"], "--position-error"),

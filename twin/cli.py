@@ -300,11 +300,14 @@ def usage_message(error: typer.TyperException) -> str:
     ctx = getattr(error, "ctx", None)
     if ctx is None or not message:
         return message
+    message = message.removesuffix(".")
     if message.startswith("No such command") and hasattr(ctx.command, "list_commands"):
         message += f" — valid commands: {', '.join(ctx.command.list_commands(ctx))}"
     elif message.startswith("No such option"):
         options = [o for p in ctx.command.params for o in p.opts if o.startswith("-")]
         message = message.split(" (")[0] + f" — valid options: {', '.join(options)}"
+    else:  # a missing argument, a value of the wrong kind
+        message += f" — see {ctx.command_path} --help"
     return f"{ctx.command_path}: {message}"
 
 

@@ -7,6 +7,9 @@ from typing import TypeGuard, get_args
 
 from pydantic import BaseModel, ValidationError
 
+# what a name that becomes a folder may be (a scenario's, a sweep's)
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+
 
 class TwinError(Exception):
     """Bad input: the message names what is wrong and how to fix it, on one line."""
@@ -36,6 +39,11 @@ def validation_message(
     if kind == "too_short" and not first["input"]:
         least = context["min_length"]
         return f"{source}: '{field}' is empty — give it at least {least} value{'s' * (least > 1)}"
+    if kind == "string_pattern_mismatch" and context.get("pattern") == NAME_PATTERN:
+        return (
+            f"{source}: '{field}' = {first['input']!r} must start with a letter or digit and "
+            "hold only letters, digits, '_', '.' and '-' (it names a folder)"
+        )
     message = " ".join(first["msg"].split())
     if kind == "value_error":  # our own cross-field checks name their keys
         where = f"{field}: " if first["loc"] else ""

@@ -67,6 +67,9 @@ def design_report(d: Design) -> dict[str, Any]:
             "mass: each cut removes a w_c-wide slot of the wall except the two flexure plates",
             f"torsion (Eq. 6): G = E / (2(1 + ν)) with the design's ν = {d.nu:g}; the paper "
             "gives no ν",
+            "torsion (Eq. 6): J = I_y + I_z, the polar moment, as the paper has it; a thin "
+            "plate's torsion constant w·t³/3 is far smaller (the tip magnets feel no torque "
+            "about the tube axis, so the twin's shapes hardly depend on it)",
         ],
         "paper": _paper_figures(d),
         "warnings": warnings,

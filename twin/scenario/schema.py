@@ -25,7 +25,7 @@ from twin.controller.programme import Path as TipPath
 from twin.controller.programme import line_path, square_path
 from twin.datafile import load_data
 from twin.design import Design
-from twin.errors import TwinError
+from twin.errors import NAME_PATTERN, TwinError
 from twin.estimator.fusion import Noise
 from twin.model.mjcf import STAGE_STROKE
 from twin.plant import StageDrive
@@ -472,7 +472,7 @@ class Scenario(_Strict):
     # a shipped rig configuration: it fills in the keys it names (see RIGS)
     rig: Literal["feasibility"] | None = None
     # one plain path component: it names the scenario's output folder
-    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=100)]
+    name: Annotated[str, Field(pattern=NAME_PATTERN, max_length=100)]
     description: Annotated[str, Field(max_length=2000)] = ""
     manipulator: Annotated[str, Field(min_length=1, max_length=4096)] = "long"
     fidelity: Literal["spherical", "planar"] = "spherical"

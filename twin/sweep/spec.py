@@ -26,14 +26,13 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from tqdm import tqdm
 
 from twin.datafile import load_data
-from twin.errors import TwinError, validation_message
+from twin.errors import NAME_PATTERN, TwinError, validation_message
 from twin.paths import SCENARIOS
 from twin.scenario.build import build_loop
 from twin.scenario.schema import Scenario, _Strict
 from twin.sweep.pool import one_thread_each, process_pool
 
 Value = bool | int | float | str
-NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"  # a scenario name: one plain path component
 KEY = re.compile(r"[A-Za-z_]\w*(\.(?:[A-Za-z_]\w*|\d+))*")
 DottedKey = Annotated[str, Field(max_length=200)]  # checked by `_dotted`, with a clearer message
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]
@@ -119,7 +118,9 @@ class Random(_Strict):
 class SweepFile(_Strict):
     # the base scenario: a path beside this file, or in the repository's scenarios/
     scenario: Annotated[str, Field(min_length=1, max_length=4096)]
-    name: Annotated[str, Field(pattern=NAME, max_length=80)] | None = None  # default: file stem
+    name: Annotated[str, Field(pattern=NAME_PATTERN, max_length=80)] | None = (
+        None  # default: file stem
+    )
     grid: dict[DottedKey, Annotated[list[Value], Field(min_length=1, max_length=MAX_RUNS)]] = Field(
         default_factory=dict
     )
@@ -194,7 +195,7 @@ def load_plan(path: Path, workers: int = 1, progress: bool = False) -> Plan:
 
 
 def sweep_name(path: Path) -> str:
-    if re.fullmatch(NAME, path.stem) and len(path.stem) <= 80:
+    if re.fullmatch(NAME_PATTERN, path.stem) and len(path.stem) <= 80:
         return path.stem
     raise TwinError(f'sweep file {path}: its file name cannot name runs — add name = "..."')
 
