@@ -1,8 +1,8 @@
 """`twin bench loop`: the closed loop's real-time factor at 6.5 Hz and 100 Hz control, where
 its time goes, and how close it runs to the bare physics.
 
-Each scenario is built once (the fibre calibrated as in a run), warmed up, and run twice
-from reset: first as `twin run` runs it, for `real_time_factor`; then with every stage's
+Each scenario is built once (the fibre calibrated as in a run), warmed up, and run from
+reset: `ROUNDS` times as `twin run` runs it, for `real_time_factor`; then with every stage's
 method wrapped in a timing proxy, for the breakdown. The proxies live here only, so the loop
 itself carries no instrumentation; they cost a few hundred ns per call, which lands in
 `record_us`. Rows for both kinds of vision (`VISION`).
@@ -13,7 +13,8 @@ itself carries no instrumentation; they cost a few hundred ns per call, which la
     fusion_us, control_us     estimator and controller update, per control tick
     record_us                 the rest, per control tick: the loop's state copies, samples,
                               health counts
-    mj_step_real_time_factor  bare mj_step on the same model and state: the ceiling
+    mj_step_real_time_factor  bare mj_step on the same model and state (the fastest of the
+                              rounds, each timed after a run): the ceiling
     share_of_ceiling          real_time_factor / mj_step_real_time_factor
 
 `fusion_update_us` and `control_update_us` repeat one update on the last tick's inputs
@@ -41,6 +42,10 @@ SIMULATED = 10.0  # s of each closed-loop scenario
 # cache, ~0.3 s; the renderer made) are no part of the loop's speed
 WARM_UP = 1.0
 CEILING_STEPS = 2000  # bare mj_steps timed for the ceiling
+# The loop and its ceiling are timed this many times, alternating, and each one's fastest
+# run kept: timed once each, the 100 Hz row's share of the ceiling read 0.62 one day and
+# 0.42 the next, on the same code.
+ROUNDS = 3
 # The scenarios' rendered stereo pair (two software-GL renders per vision frame, ~30 ms on
 # this machine's llvmpipe), and the stand-in that reads the true centreline plus noise:
 # without a GPU the first bounds the loop, the second shows what the rest of it costs.
@@ -129,10 +134,13 @@ def run(as_json: bool) -> None:
         scenario = scenario.model_copy(update={"sensors": sensors})
         loop = build_loop(scenario)
         loop.run(WARM_UP)
-        loop.reset()
-        start = time.perf_counter()
-        loop.run(SIMULATED)
-        wall = time.perf_counter() - start
+        rtf = bare = 0.0
+        for _ in range(ROUNDS):  # alternating, best of: noise on a shared machine only slows
+            loop.reset()
+            start = time.perf_counter()
+            loop.run(SIMULATED)
+            rtf = max(rtf, SIMULATED / (time.perf_counter() - start))
+            bare = max(bare, ceiling(loop))
         last = loop.samples[-1]
         state, measurements = loop.plant.state(), last.readings
         fusion_us = us_per_call(
@@ -141,9 +149,7 @@ def run(as_json: bool) -> None:
         control_us = us_per_call(
             functools.partial(loop.controller.update, state.time, last.estimate)
         )
-        bare = ceiling(loop)
         stages = breakdown(loop, SIMULATED)
-        rtf = SIMULATED / wall
         rows.append(
             {
                 "scenario": name,
