@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from twin.cli import _interrupt, run_cli
-from twin.paths import CALIBRATION, SCENARIOS
+from twin.paths import CALIBRATION, DESIGNS, SCENARIOS
 
 OPEN = (SCENARIOS / "vertical_square_15mT.toml").read_text()
 CLOSED = (SCENARIOS / "closed_line_rig_100Hz.toml").read_text()
@@ -162,6 +162,8 @@ SCENARIO_CASES = [
     ("not toml", OPEN + "[[[", "not valid TOML"),
     ("not utf-8", "name = \udcff", "UTF-8"),
     ("empty", "", "missing key"),
+    # it said: missing key 'configuration'
+    ("a design file", (DESIGNS / "long.toml").read_text(), "is a design file .*, not a scenario"),
     (
         "currents beyond the amplifiers",
         'name = "amps"\nmanipulator = "long"\nconfiguration = "vertical"\nmagnets = 2\n'

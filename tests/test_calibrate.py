@@ -320,6 +320,8 @@ def _rows(rig: dict, n: int = 10) -> list[str]:
             "every row holds the same currents",
         ),
         (lambda rows: [*rows, rows[2]], "row 12 repeats row 3's values"),
+        # it was written out in full: 300 digits
+        (lambda rows: [rows[0], _scale(rows[1], 4, 5, 1e300), *rows[2:]], "e+301, "),
     ],
     ids=[
         "unknown",
@@ -333,6 +335,7 @@ def _rows(rig: dict, n: int = 10) -> list[str]:
         "milliamps",
         "one field",
         "repeated",
+        "huge",
     ],
 )
 def test_bad_measurements_are_one_line_and_write_nothing(
@@ -341,7 +344,7 @@ def test_bad_measurements_are_one_line_and_write_nothing(
     code, out = _bad(rig, "\n".join(edit(_rows(rig))) + "\n", tmp_path)
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.startswith("error: ") and "\n" not in err
-    assert message in err, err
+    assert message in err and len(err) < 400, err
     assert not out.exists()
 
 

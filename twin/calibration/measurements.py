@@ -270,4 +270,7 @@ def _currents_for_fields(
 
 
 def _mm(point: np.ndarray) -> str:
-    return "(" + ", ".join(f"{1e3 * v:.1f}" for v in point) + ")"
+    # .1f up to metres; a value past them (1e300 mm) is a typo, written short
+    return (
+        "(" + ", ".join(f"{1e3 * v:.1f}" if abs(v) < 1e3 else f"{1e3 * v:.3g}" for v in point) + ")"
+    )

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal
@@ -616,7 +617,23 @@ class Scenario(_Strict):
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    return load_data(Path(path), Scenario, "scenario")[0]
+    try:
+        return load_data(Path(path), Scenario, "scenario")[0]
+    except TwinError:
+        if _is_a_design(Path(path)):  # it read as a scenario missing its keys
+            raise TwinError(
+                f"{path} is a design file (its [tube], [flexure]), not a scenario — a "
+                f'scenario names it: manipulator = "{path}"'
+            ) from None
+        raise
+
+
+def _is_a_design(path: Path) -> bool:
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, ValueError, RecursionError):
+        return False
+    return {"tube", "flexure"} <= table.keys() and "configuration" not in table
 
 
 def fingerprint(scenario: Scenario) -> str:
