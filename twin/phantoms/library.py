@@ -156,7 +156,9 @@ def load_phantom(name_or_path: str | Path) -> Phantom:
     if not folder.is_dir():
         known = ", ".join(shipped()) or "none"
         looked = (
-            "" if folder.is_absolute() else f" ({folder.absolute()}: from the working directory)"
+            ""
+            if folder.is_absolute()
+            else f" ({folder.absolute()}, relative to the working folder)"
         )
         raise TwinError(
             f"{where} is neither a shipped phantom ({known}) nor a folder{looked} — check the "
