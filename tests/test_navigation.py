@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -22,13 +23,13 @@ from twin.navigation.metrics import progress_in_lumen, scenario_routes
 from twin.navigation.progress import reached_targets
 from twin.navigation.replay import Recording, load_recording
 from twin.navigation.route import route_to
-from twin.paths import SCENARIOS
-from twin.phantoms.library import load_phantom
+from twin.paths import DESIGNS, SCENARIOS
+from twin.phantoms.library import PHANTOMS, load_phantom
 from twin.phantoms.part import placed
 from twin.quasistatic import QuasiStaticModel
 from twin.scenario.build import build_loop
 from twin.scenario.run import prepare
-from twin.scenario.schema import load_scenario
+from twin.scenario.schema import fingerprint, load_scenario
 from twin.sensors.stage import STAGE, StageReading
 
 NAVIGATION = ["heart_targets", "artery_vertical", "artery_horizontal"]
@@ -207,6 +208,45 @@ def test_a_recorded_rehearsal_replays_to_the_same_trajectory(tmp_path: Path) -> 
     header = (out / "heart_targets" / "timeseries.csv").read_text().splitlines()[0].split(",")
     columns = [header.index(f"plant_tip_{a}_mm") for a in "xyz"]
     np.testing.assert_allclose(rows[:, columns] * 1e-3, recorded, atol=1e-6)
+
+
+def test_a_recording_is_refused_once_the_phantom_it_names_changed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The fingerprint held the scenario's text alone: a phantom folder imported anew with
+    a narrower lumen replayed 21.6 mm off its recording, with a healthy report."""
+    heart = tmp_path / "heart"
+    shutil.copytree(PHANTOMS / "heart", heart)
+    path = short_heart(tmp_path, 1.0)
+    path.write_text(path.read_text().replace('name = "heart"', f'path = "{heart}"'))
+    scenario = load_scenario(path)
+    loop = build_loop(scenario)
+    loop.run(scenario.duration_s)
+    recording = tmp_path / "rec.json"
+    Recording.of(scenario, path.read_text(), loop.control_period, loop.samples).save(recording)
+    args = ["run", "--replay", str(recording), "--out", str(tmp_path / "out"), "--no-progress"]
+    meta = heart / "phantom.toml"
+    shipped = meta.read_text()
+    meta.write_text(shipped.replace('geometry_hash = "', 'geometry_hash = "0', 1))  # re-imported
+    capsys.readouterr()
+    assert run_cli(args) == 2
+    assert "was recorded for another scenario" in capsys.readouterr().err
+    meta.write_text(shipped)
+    assert run_cli(args) == 1  # as it was: it replays (and, 1 s long, reaches no target)
+
+
+def test_a_design_file_changed_changes_the_scenarios_fingerprint(tmp_path: Path) -> None:
+    """What a recording and a sweep's resume are checked against."""
+    design = tmp_path / "mine.toml"
+    design.write_text((DESIGNS / "long.toml").read_text())
+    scenario = tmp_path / "s.toml"
+    text = (SCENARIOS / "vertical_square_15mT.toml").read_text()
+    scenario.write_text(text.replace('manipulator = "long"', f'manipulator = "{design}"'))
+    before = fingerprint(load_scenario(scenario))
+    design.write_text(
+        design.read_text().replace("yield_strength_MPa = 345", "yield_strength_MPa = 340")
+    )
+    assert fingerprint(load_scenario(scenario)) != before
 
 
 def test_a_scenario_names_its_recording(tmp_path: Path) -> None:

@@ -148,10 +148,24 @@ def shipped() -> list[str]:
     return sorted(p.parent.name for p in PHANTOMS.glob("*/phantom.toml"))
 
 
+def folder_of(name_or_path: str | Path) -> Path:
+    """The folder of a shipped phantom by name, or the phantom folder at a path."""
+    text = str(name_or_path)
+    return PHANTOMS / text if (PHANTOMS / text / "phantom.toml").exists() else Path(text)
+
+
+def geometry_of(name_or_path: str | Path) -> str | None:
+    """The phantom's recorded geometry hash (None if it cannot be read: loading it says why)."""
+    try:
+        meta = tomllib.loads((folder_of(name_or_path) / "phantom.toml").read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    return meta.get("geometry_hash")
+
+
 def load_phantom(name_or_path: str | Path) -> Phantom:
     """A shipped phantom by name (`artery`, `heart`) or a phantom folder by path."""
-    text = str(name_or_path)
-    folder = PHANTOMS / text if (PHANTOMS / text / "phantom.toml").exists() else Path(text)
+    folder = folder_of(name_or_path)
     where = f"phantom {folder}"
     if not folder.is_dir():
         known = ", ".join(shipped()) or "none"

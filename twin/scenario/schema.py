@@ -14,7 +14,7 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal
 
@@ -640,7 +640,14 @@ def fingerprint(scenario: Scenario) -> str:
     """A hash of what a scenario makes the plant do: its validated content less what only
     names or reports it (and less the recording it may name). A recording is replayed, and a
     sweep's run resumed, only on the scenario with this fingerprint."""
+    from twin.design import load_design
+    from twin.phantoms.library import geometry_of
+
     content = scenario.model_dump(mode="json", exclude={"name", "description", "outputs"})
     content["control"].pop("replay", None)
-    text = json.dumps(content, sort_keys=True, separators=(",", ":"))
+    # what it names by path is part of it: a design file or a phantom folder written anew
+    # since (a narrower lumen replayed 21.6 mm off its recording with a healthy report)
+    content["design"] = asdict(load_design(scenario.manipulator))
+    content["phantom_geometry"] = [geometry_of(p.name or str(p.path)) for p in scenario.phantom]
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
