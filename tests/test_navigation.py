@@ -300,6 +300,8 @@ def edit(change):
         (edit(lambda body: body["commands"][2].__setitem__(8, 0.2)), "200 mm is off the stage"),
         # an amplifier cannot drive 791 A: no rig made this recording
         (edit(lambda body: body["commands"][5].__setitem__(2, 791.0)), "pair 2 for 791 A"),
+        # it replayed, and its 1e9 mT was written to the time series and plotted
+        (edit(lambda body: body["commands"][5].__setitem__(4, 1e6)), "field is 1e+09 mT"),
         (
             edit(
                 lambda body: body.update(

@@ -37,6 +37,7 @@ if TYPE_CHECKING:
 FORMAT = "twin-rehearsal/1"
 ROW = 9
 MAX_BYTES = 512 * 2**20  # a day of 20 Hz ticks is ~150 MB
+MAX_FIELD = 1.0  # T: a scenario's field keys stop at 1000 mT (the coils bound them on build)
 
 
 @dataclass(frozen=True)
@@ -146,8 +147,14 @@ def load_recording(path: Path) -> Recording:
         rows = [_row(r) for r in body["commands"]]
         toml = body["scenario_toml"]
         tag = body["scenario_fingerprint"]
-        if not (isinstance(period, float) and 0 < period <= 10 and math.isfinite(period)):
+        if not (
+            isinstance(period, int | float)
+            and not isinstance(period, bool)
+            and 0 < period <= 10
+            and math.isfinite(period)
+        ):
             raise ValueError("control_period_s must be a period in (0, 10] s")
+        period = float(period)
         if not isinstance(toml, str) or not isinstance(tag, str) or not rows:
             raise ValueError("it has no scenario or no commands")
         array = np.array(rows, dtype=float)
@@ -184,6 +191,12 @@ def _row(row: object) -> list[float]:
         raise ValueError("a command row's saturated flag is not true or false")
     if not all(math.isfinite(v) for v in numbers):
         raise ValueError("a command row holds NaN or infinity")
+    field = math.sqrt(sum(b * b for b in numbers[4:7]))
+    if field > MAX_FIELD:
+        raise ValueError(
+            f"a command row's field is {1e3 * field:.4g} mT, beyond the "
+            f"{1e3 * MAX_FIELD:g} mT any coil system here makes (fields are in T)"
+        )
     if stage is not None and abs(stage) > STAGE_STROKE / 2:
         raise ValueError(
             f"a stage target of {1e3 * stage:g} mm is off the stage's "
