@@ -246,6 +246,13 @@ def _branched(folder: Path) -> Path:
             ["--centreline", "{blind}", "--collider", "rings"],
             "past the centreline's last row the lumen is closed",
         ),
+        # rings were written along the centreline's 9 mm alone: the wall past it had none
+        (
+            lambda d: tube(d / "p.stl"),
+            ["--centreline", "{part}", "--collider", "rings"],
+            "the mesh goes on 20.0 mm past the centreline's last row",
+        ),
+        (lambda d: tube(d / "m.stl"), ["--centreline", "{metres}"], "look like metres"),
     ],
     ids=[
         "unreadable",
@@ -267,6 +274,8 @@ def _branched(folder: Path) -> Path:
         "centreline-radius-the-wall-does-not-leave",
         "entry-at-a-closed-end",
         "rings-for-a-blind-end",
+        "rings-along-part-of-the-lumen",
+        "centreline-in-metres",
     ],
 )
 def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args, expected):
@@ -282,6 +291,8 @@ def test_bad_mesh_is_one_line_exit_2_nothing_written(tmp_path: Path, make, args,
         "off_centre": "x_mm,y_mm,z_mm,radius_mm\n3,0,14,4\n3,0,-14,4",  # 1 mm from the wall
         "closed_first": "x_mm,y_mm,z_mm\n0,0,12\n0,0,-14",  # entry under the cup's cap
         "blind": "x_mm,y_mm,z_mm\n0,0,-14\n0,0,12",
+        "part": "x_mm,y_mm,z_mm\n0,0,14\n0,0,5",
+        "metres": "x_mm,y_mm,z_mm\n0,0,0.014\n0,0,-0.014",
     }
     for name, text in centrelines.items():
         (tmp_path / f"{name}.csv").write_text(f"{text}\n")

@@ -16,8 +16,9 @@ from typing import Annotated
 import numpy as np
 import trimesh
 import typer
+from scipy.spatial import cKDTree
 
-from twin.datafile import read_number_table
+from twin.datafile import check_spread, read_number_table
 from twin.errors import TwinError
 from twin.field import load_coils
 from twin.phantoms import checks, decompose
@@ -36,6 +37,8 @@ MIN_THRESHOLD = 0.01  # CoACD's concavity threshold runs from 0.01 to 1
 # holds the tube at the stage's top speed (tests/test_phantoms_import.py); beyond a thinner
 # wall a ring reaches where nothing else is, for one channel.
 RING_THICKNESS = 1.5 * mm
+# m a mesh may go on past the centreline's ends with rings: two ring spacings
+COVER_SLACK = 2 * decompose.RING_SPACING
 
 
 def _mm_text(point: np.ndarray) -> str:
@@ -106,6 +109,7 @@ def read_centreline(path: Path) -> tuple[np.ndarray, np.ndarray | None, tuple[in
         )
     if (np.linalg.norm(np.diff(points, axis=0), axis=1) == 0).all():
         raise TwinError(f"centreline {path}: all its rows are the same point — give the path")
+    check_spread(path, points, "centreline rows")
     return points, radius, lines
 
 
@@ -274,6 +278,7 @@ def rings_collider(mesh: trimesh.Trimesh, centreline: np.ndarray) -> tuple[list,
         "channel's wall, not its closed end — run the centreline out of an open end, or use "
         "--collider coacd, which covers the end",
     )
+    check_rings_cover(mesh, centreline)
     runs = decompose.mesh_rings(mesh, centreline, RING_THICKNESS)
     return [piece for run in runs for piece in decompose.ring_pieces(run)], {
         "representation": "mesh_rings",
@@ -282,6 +287,25 @@ def rings_collider(mesh: trimesh.Trimesh, centreline: np.ndarray) -> tuple[list,
         "thickness_mm": RING_THICKNESS / mm,
         "ends_to_mm": decompose.RING_SPACING / decompose.FINE / mm,
     }
+
+
+def check_rings_cover(mesh: trimesh.Trimesh, centreline: np.ndarray) -> None:
+    """Rings cover the wall along the centreline only: refuse a mesh that goes on past
+    either end of it by more than COVER_SLACK (the tube would pass through the wall there;
+    a centreline over 10 mm of a 50 mm vessel wrote rings for 10 mm, and one in metres for
+    0.05 mm)."""
+    line = decompose.resampled(centreline, 0.5 * mm)
+    nearest = cKDTree(line).query(np.asarray(mesh.vertices))[1]
+    for end, inward, name in ((len(line) - 1, len(line) - 2, "last"), (0, 1, "first")):
+        axis = line[end] - line[inward]
+        axis /= np.linalg.norm(axis)
+        beyond = (np.asarray(mesh.vertices)[nearest == end] - line[end]) @ axis
+        if len(beyond) and beyond.max() > COVER_SLACK:
+            raise TwinError(
+                f"the mesh goes on {beyond.max() / mm:.1f} mm past the centreline's {name} "
+                "row, where rings would leave its wall open — give the centreline the "
+                "lumen's whole length, in mm (or use --collider coacd)"
+            )
 
 
 def fitting_placements(

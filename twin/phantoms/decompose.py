@@ -87,7 +87,7 @@ def mesh_rings(mesh: trimesh.Trimesh, centreline: np.ndarray, thickness: float) 
     (`lumen_radii`); the pieces' outer faces lie `thickness` out. A run of rings ends
     where a ray finds no surface (in front of the entry, past the end), its last ring found
     to a FINE step of the spacing, so the wall is covered to within that of its ends."""
-    line = _resampled(centreline, RING_SPACING / FINE)
+    line = resampled(centreline, RING_SPACING / FINE)
     line_frames = frames(line)
 
     def ring(k: int) -> Ring | None:
@@ -136,7 +136,7 @@ def _spaced(run: list[tuple[int, Ring]]) -> list[Ring]:
     return [ring for _, ring in [*kept, run[-1]]]
 
 
-def _resampled(points: np.ndarray, spacing: float) -> np.ndarray:
+def resampled(points: np.ndarray, spacing: float) -> np.ndarray:
     """Points every `spacing` along a polyline, its ends included."""
     arcs = arc_lengths(points)
     keep = np.r_[True, np.diff(arcs) > 0]  # repeated samples would stall the interpolation
