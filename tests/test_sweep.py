@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import http.server
+import json
 import math
 import shutil
 import threading
@@ -327,6 +328,24 @@ outputs.plots = [false]
     assert "## Runs whose health names a problem" in (out / "summary.md").read_text()
     assert sweep(path, out, "--resume") == 0  # it finished: resume keeps it
     assert "(1 finished before)" in capsys.readouterr().out
+
+
+def test_a_run_that_misses_its_target_is_missed_not_ok(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A navigation run too short to reach target A: `twin run` exits 1 on it, while the
+    sweep called it ok and its summary showed no navigation figure."""
+    text = 'scenario = "heart_targets.toml"\n[grid]\nduration_s = [2]\ntip_camera.video = [false]\n'
+    path, out = write_sweep(tmp_path, text, "nav"), tmp_path / "out"
+    assert sweep(path, out) == 0
+    captured = capsys.readouterr()
+    assert "nav: 0 of 1 runs ok, 1 missed a tolerance or target" in captured.out
+    assert "missed nav-0: target A missed" in captured.err
+    [row] = table(out)
+    assert row["status"] == "missed" and str(row["reason"]).startswith("target A missed")
+    targets = json.loads(str(row["navigation.targets"]))  # records as JSON, not a repr
+    assert [t["name"] for t in targets] == ["A", "B", "C"] and not targets[0]["reached"]
+    assert "## Runs that missed a tolerance or a target" in (out / "summary.md").read_text()
 
 
 def test_resume_runs_again_what_ran_on_a_base_scenario_since_changed(

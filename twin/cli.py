@@ -133,14 +133,18 @@ def sweep(
         raise
     bad = [row for row in outcome.rows if row["status"] not in FINISHED]
     unhealthy = [row for row in outcome.rows if row["status"] == "unhealthy"]
+    missed = [row for row in outcome.rows if row["status"] == "missed"]
     for row in unhealthy:
         typer.echo(f"warning: {row['run']}: {row['reason']}", err=True)
+    for row in missed:
+        typer.echo(f"missed {row['run']}: {row['reason']}", err=True)
     for row in bad:
         typer.echo(f"FAILED {row['run']} ({row['status']}): {row['reason']}", err=True)
-    ok = len(outcome.rows) - len(bad) - len(unhealthy)
+    ok = len(outcome.rows) - len(bad) - len(unhealthy) - len(missed)
     typer.echo(
         f"{outcome.plan.name}: {ok} of {len(outcome.rows)} runs ok"
         + (f", {len(unhealthy)} unhealthy" if unhealthy else "")
+        + (f", {len(missed)} missed a tolerance or target" if missed else "")
         + (f" ({outcome.skipped} finished before)" if outcome.skipped else "")
         + f"; results {out / CSV}, summary {out / SUMMARY}"
     )

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from collections.abc import Iterable
 from pathlib import Path
@@ -36,6 +37,8 @@ HEADLINE = [
     "tracking_error_mm.desired_vs_truth.mean",
     "tracking_error_deg.desired_vs_truth.mean",
     "estimate_error_mm.fusion.mean",
+    "navigation.success_rate",
+    "navigation.path_ratio",
     "wall_contact.force_N.max",
     "health.max_penetration_mm",
     "health.saturated_fraction",
@@ -45,13 +48,18 @@ HEADLINE = [
 ]
 
 
-# A run that finished: "ok", or "unhealthy" where its health names a problem (the reason).
-FINISHED = ("ok", "unhealthy")
+# A run that finished: "ok"; "unhealthy" where its health names a problem; "missed" where
+# it is healthy but failed a declared tolerance or missed a target (`twin run` exits 1).
+FINISHED = ("ok", "unhealthy", "missed")
 
 
 def ok_row(run: Run, metrics: dict[str, Any], wall_s: float) -> Row:
-    health = metrics["health"]
-    status, reason = ("ok", "") if health["ok"] else ("unhealthy", "; ".join(health["problems"]))
+    health, failures = metrics["health"], metrics.get("tolerance_failures", [])
+    status, reason = "ok", ""
+    if not health["ok"]:
+        status, reason = "unhealthy", "; ".join(health["problems"])
+    elif failures:
+        status, reason = "missed", "; ".join(failures)
     return (
         _lead(run, status, reason)
         | {"scenario_fingerprint": fingerprint(run.scenario)}
@@ -77,8 +85,10 @@ def flatten(metrics: dict[str, Any], prefix: str = "") -> Row:
         column = f"{prefix}{key}"
         if isinstance(value, dict):
             flat |= flatten(value, f"{column}.")
-        elif isinstance(value, list):
-            flat[column] = "; ".join(str(v) for v in value)
+        elif isinstance(value, list) and all(isinstance(v, str) for v in value):
+            flat[column] = "; ".join(value)
+        elif isinstance(value, list):  # records (a navigation's targets): as JSON
+            flat[column] = json.dumps(value, separators=(",", ":"))
         elif isinstance(value, bool | int | float | str) and column not in SKIPPED:
             flat[column] = value
     return flat
@@ -165,7 +175,7 @@ def write_summary(out: Path, plan: Plan, rows: dict[str, Row]) -> None:
 
 
 def summary_text(plan: Plan, rows: list[Row], shown: list[str]) -> str:
-    statuses = ("ok", "unhealthy", "failed", "killed")
+    statuses = ("ok", "unhealthy", "missed", "failed", "killed")
     counts = {s: sum(row["status"] == s for row in rows) for s in statuses}
     varied = plan.varying()
     fixed = [k for k in plan.keys if k not in varied]
@@ -186,6 +196,7 @@ def summary_text(plan: Plan, rows: list[Row], shown: list[str]) -> str:
         lines.append("| " + " | ".join(_show(c) for c in cells) + " |")
     for title, which in (
         ("Runs whose health names a problem", ("unhealthy",)),
+        ("Runs that missed a tolerance or a target", ("missed",)),
         ("Runs that did not complete", ("failed", "killed")),
     ):
         listed = [row for row in rows if row["status"] in which]
@@ -199,12 +210,13 @@ def summary_text(plan: Plan, rows: list[Row], shown: list[str]) -> str:
 
 def plot_against(key: str, metrics: list[str], rows: list[Row]) -> bytes:
     """One panel per metric, its value in each finished run against the run's `key`: the
-    unhealthy ones as red crosses."""
+    unhealthy ones as red crosses, those that missed as orange triangles."""
     groups = [
         ([row for row in rows if row["status"] == status], style)
         for status, style in (
             ("ok", {"c": "tab:blue", "label": "ok"}),
             ("unhealthy", {"c": "tab:red", "marker": "x", "label": "unhealthy"}),
+            ("missed", {"c": "tab:orange", "marker": "v", "label": "missed"}),
         )
     ]
     cols = 3
@@ -218,7 +230,7 @@ def plot_against(key: str, metrics: list[str], rows: list[Row]) -> bytes:
         ax.set_xlabel(key, fontsize=8)
         ax.set_ylabel(metric, fontsize=8)
         ax.tick_params(labelsize=7)
-    if metrics and groups[1][0]:  # which mark is which, where both kinds are there
+    if metrics and any(group for group, _ in groups[1:]):  # which mark is which, if needed
         axes[0].legend(fontsize=7)
     for ax in axes[len(metrics) :]:
         ax.set_visible(False)
