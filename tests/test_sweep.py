@@ -302,6 +302,12 @@ def test_a_failed_or_killed_run_costs_only_itself_and_resume_reruns_only_those(
     assert resumed[0] == rows[0] and resumed[3] == rows[3]
     assert "(2 finished before)" in capsys.readouterr().out
 
+    # A finished run's folder missing a file is no finished run: it was kept as ok.
+    (out / "small-1" / "metrics.json").unlink()
+    assert sweep(path, out, "--workers", "2", "--resume") == 0
+    assert "(3 finished before)" in capsys.readouterr().out
+    assert (out / "small-1" / "metrics.json").is_file()
+
 
 def test_a_run_whose_health_names_a_problem_is_unhealthy_not_ok(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]

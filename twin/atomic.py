@@ -269,6 +269,11 @@ def _write_contents(folder: Path) -> None:
     _write_ledger(folder, _files_in(folder))
 
 
+def is_intact(folder: Path) -> bool:
+    """A folder twin wrote whole, every file of it there as twin wrote it and nothing else."""
+    return (folder / LEDGER).is_file() and _files_in(folder) == _ledger(folder)
+
+
 def _foreign_contents(folder: Path) -> str:
     """The first file in a folder of twin's that twin did not write, or that was changed
     since it did, said so ("" if none)."""

@@ -152,7 +152,7 @@ def finished_rows(out: Path, plan: Plan) -> dict[str, Row]:
         if row.get("run") in runs
         and row.get("status") in FINISHED
         and row.get("scenario_fingerprint") == fingerprint(runs[row["run"]].scenario)
-        and (out / row["run"]).is_dir()
+        and atomic.is_intact(out / row["run"])  # a file of it deleted or changed: run again
     }
 
 
