@@ -200,6 +200,13 @@ def _open_box(path: Path) -> Path:
     return path
 
 
+def _inverted(path: Path) -> Path:
+    mesh = trimesh.creation.annulus(r_min=4.0, r_max=5.5, height=30.0, sections=32)
+    mesh.invert()
+    mesh.export(path)
+    return path
+
+
 def _nan(folder: Path) -> Path:
     path = folder / "nan.stl"
     path.write_text(
@@ -222,6 +229,7 @@ def _branched(folder: Path) -> Path:
         (lambda d: (d / "junk.stl").write_bytes(b"\x00garbage") or d / "junk.stl", [], "mesh"),
         (lambda d: (d / "empty.stl").write_text("") or d / "empty.stl", [], "mesh"),
         (lambda d: _open_box(d / "open.stl"), [], "watertight"),
+        (lambda d: _inverted(d / "inside-out.stl"), [], "flip its normals"),  # said: close holes
         (_nan, [], "mesh"),
         (lambda d: tube(d / "big.stl"), ["--scale", "1000"], "--scale"),
         (lambda d: tube(d / "seal.stl"), ["--threshold", "0.9", "--max-hulls", "1"], "threshold"),
@@ -258,6 +266,7 @@ def _branched(folder: Path) -> Path:
         "unreadable",
         "empty",
         "not-watertight",
+        "inside-out",
         "nan",
         "huge-scale",
         "sealed",

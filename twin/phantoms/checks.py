@@ -25,17 +25,21 @@ class LumenReport:
 
 
 def watertight_problem(mesh: trimesh.Trimesh) -> str | None:
-    """None if the mesh is a closed, consistently wound, positive-volume surface."""
+    """None if the mesh is a closed, consistently wound, positive-volume surface; else what
+    is wrong and how to repair it."""
     if len(mesh.faces) == 0:
-        return "it has no faces"
+        return "it has no faces — export the wall as a solid"
     if not np.isfinite(mesh.vertices).all():
-        return "it has non-finite vertex coordinates"
+        return "it has non-finite vertex coordinates — repair the export"
     if not mesh.is_watertight:
-        return "it is not watertight (open edges or edges shared by more than two faces)"
+        return (
+            "it is not watertight (open edges or edges shared by more than two faces) — close "
+            "its holes (e.g. in MeshLab) first"
+        )
     if not mesh.is_winding_consistent:
-        return "its faces are not consistently wound"
+        return "its faces are not consistently wound — re-orient them coherently (e.g. MeshLab)"
     if mesh.volume <= 0:
-        return "it encloses no volume (inside out?)"
+        return "it encloses no volume: its faces point inwards — flip its normals (e.g. MeshLab)"
     return None
 
 

@@ -42,7 +42,7 @@ COVER_SLACK = 2 * decompose.RING_SPACING
 
 
 def _mm_text(point: np.ndarray) -> str:
-    return ", ".join(f"{v / mm:.4g}" for v in point)
+    return ", ".join(f"{round(v / mm, 6) + 0.0:.4g}" for v in point)  # no -4.958e-16 for 0
 
 
 def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
@@ -61,18 +61,18 @@ def read_mesh(path: Path, scale: float) -> trimesh.Trimesh:
     if not np.isfinite(loaded.vertices).all():
         raise TwinError(f"mesh {path} has non-finite (NaN/inf) vertices — repair the export")
     if not (np.isfinite(scale) and scale > 0):
-        raise TwinError(f"--scale must be a positive number (got {scale})")
+        raise TwinError(f"--scale must be a finite positive number (got {scale})")
     mesh = loaded.copy()
     mesh.apply_scale(scale * mm)
     problem = checks.watertight_problem(mesh)
     if problem:
-        raise TwinError(f"mesh {path}: {problem} — close its holes (e.g. in MeshLab) first")
+        raise TwinError(f"mesh {path}: {problem}")
     span = float(np.max(mesh.extents))
     if span > 2 * WORKSPACE_SPAN or span < MIN_SPAN:
         raise TwinError(
             f"mesh {path} is {span / mm:.4g} mm across at --scale {scale:g}, the workspace "
-            f"{WORKSPACE_SPAN / mm:.0f} mm: the file is read in mm — set --scale (e.g. 1000 "
-            "for metres, 25.4 for inches)"
+            f"{WORKSPACE_SPAN / mm:.0f} mm — give the --scale that turns the file's units into "
+            "mm (1 for mm, 1000 for metres, 25.4 for inches)"
         )
     return mesh
 
