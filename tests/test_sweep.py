@@ -268,7 +268,7 @@ def test_the_table_is_the_same_rows_as_csv_and_parquet(local_out: Path) -> None:
                 assert same(float(cell), float(value)), key
     assert {"health.ok", "health.problems", "shape_error_mm.mean", "wall_s"} <= set(rows[0])
     summary = (local_out / "summary.md").read_text()
-    assert "4 ok, 0 unhealthy, 0 failed, 0 killed" in summary
+    assert "4 ok, 0 unhealthy, 0 missed, 0 failed, 0 killed" in summary
     assert (local_out / "sweep_mismatch.moment_scale.png").stat().st_size > 1000
 
 

@@ -62,6 +62,7 @@ def prepare(path: Path, replay: bool = False) -> Prepared:
         scenario = recording.scenario(path)
     else:
         scenario = load_scenario(path)
+        check_hold_fits(scenario, path)
         recording = named_recording(scenario, path.parent)
     if recording is not None:  # a rehearsal stopped early replays as long as it was recorded
         scenario = scenario.model_copy(
@@ -72,6 +73,17 @@ def prepare(path: Path, replay: bool = False) -> Prepared:
         return Prepared(path, scenario, build_loop(scenario, recording), source)
     except TwinError as error:  # what only the built parts can check: name the file too
         raise TwinError(f"{path}: {error}") from None
+
+
+def check_hold_fits(scenario: Scenario, path: Path) -> None:
+    """A headless run judged by its targets must be able to reach one. (A dm_env episode
+    may be shorter than the hold: its task ends on the time limit instead.)"""
+    hold = getattr(scenario.control, "reached_hold_s", 0.0)
+    if hold > scenario.duration_s:
+        raise TwinError(
+            f"{path}: control.reached_hold_s ({hold:g} s) is longer than the run "
+            f"({scenario.duration_s:g} s): no target could count as reached"
+        )
 
 
 def run_prepared(p: Prepared, out: Path, progress: bool) -> Result:

@@ -603,11 +603,6 @@ class Scenario(_Strict):
                 f"control.targets names '{again}' twice: each target is reached once, in the "
                 "order given — list it once"
             )
-        if control.reached_hold_s > self.duration_s:
-            raise ValueError(
-                f"control.reached_hold_s ({control.reached_hold_s:g} s) is longer than the run "
-                f"({self.duration_s:g} s): no target could count as reached"
-            )
 
     def navigated(self) -> PhantomSection:
         """The [[phantom]] a navigation scenario's targets are in."""
