@@ -38,6 +38,7 @@ def write_bytes(path: Path, data: bytes, overwrite: bool = False) -> None:
     check_replaceable(path, "file", overwrite)
     check_writable(path.parent)
     with _os_errors(path):
+        _discard_abandoned(path)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_prefix(path), suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as handle:
@@ -147,11 +148,11 @@ def _discard_abandoned(path: Path) -> None:
 
 def _running(pid: int) -> bool:
     try:
-        os.kill(pid, 0)
+        os.kill(pid, 0)  # another user's process raises PermissionError: it runs
     except ProcessLookupError:
         return False
-    except PermissionError:  # another user's process
-        return True
+    except PermissionError:
+        pass
     return True
 
 

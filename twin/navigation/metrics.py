@@ -75,7 +75,7 @@ def progress_in_lumen(route: Route, tips: np.ndarray) -> float:
     for tip in tips:
         s, off = route.project(tip)
         if off <= route.lumen_at(s) + LUMEN_SLACK:
-            best = max(best, route.progress(tip))
+            best = max(best, route.progress_at(s))
     return best
 
 

@@ -90,7 +90,11 @@ class Route:
 
     def progress(self, point: np.ndarray) -> float:
         """How far along the route (0 at the entry's approach, 1 at the target) `point` is."""
-        return float(np.clip(self.project(point)[0] / self.length, 0.0, 1.0))
+        return self.progress_at(self.project(point)[0])
+
+    def progress_at(self, s: float) -> float:
+        """The progress (0..1) of arc s."""
+        return float(np.clip(s / self.length, 0.0, 1.0))
 
 
 def route_to(part: PhantomPart, target: str) -> Route:

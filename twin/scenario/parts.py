@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from twin.design import Design, load_design
 from twin.design.mechanics import mechanics
@@ -22,6 +21,7 @@ from twin.model.contact import ContactSettings, WallContact
 from twin.model.mjcf import ModelOptions, tube_parts
 from twin.model.scene import ScenePart, compose
 from twin.phantoms import names as phantom_names
+from twin.phantoms.checks import hull_equations, inside_any
 from twin.phantoms.part import PhantomPart
 from twin.plant import Plant, StageDrive
 from twin.plant.plant import rest_pose
@@ -160,19 +160,14 @@ def check_apart(label: str, part: PhantomPart, other_label: str, other: PhantomP
     (a hull vertex of either inside a hull of the other, by more than OVERLAP_TOLERANCE)."""
     for a, b in ((part, other), (other, part)):
         points = a.world(np.concatenate(a.phantom.hulls))
-        for hull in b.phantom.hulls:
-            corners = b.world(hull)
-            near = np.all((points >= corners.min(axis=0)) & (points <= corners.max(axis=0)), axis=1)
-            if not near.any():
-                continue
-            faces = ConvexHull(corners).equations  # n·x + d ≤ 0 inside, |n| = 1
-            depth = -(points[near] @ faces[:, :3].T + faces[:, 3]).max(axis=1)
-            if depth.max() > OVERLAP_TOLERANCE:
-                x, y, z = 1e3 * points[near][np.argmax(depth)]
-                raise TwinError(
-                    f"phantoms '{label}' and '{other_label}' overlap at ({x:.1f}, {y:.1f}, "
-                    f"{z:.1f}) mm — place them apart (phantom.position_mm)"
-                )
+        walls = hull_equations([b.world(hull) for hull in b.phantom.hulls])
+        inside = inside_any(walls, points, OVERLAP_TOLERANCE)
+        if inside.any():
+            x, y, z = 1e3 * points[np.argmax(inside)]
+            raise TwinError(
+                f"phantoms '{label}' and '{other_label}' overlap at ({x:.1f}, {y:.1f}, "
+                f"{z:.1f}) mm — place them apart (phantom.position_mm)"
+            )
 
 
 def check_clear_at_rest(

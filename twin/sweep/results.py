@@ -211,13 +211,14 @@ def summary_text(plan: Plan, rows: list[Row], shown: list[str]) -> str:
 def plot_against(key: str, metrics: list[str], rows: list[Row]) -> bytes:
     """One panel per metric, its value in each finished run against the run's `key`: the
     unhealthy ones as red crosses, those that missed as orange triangles."""
-    groups = [
+    groups = [  # the kinds present only: an empty scatter still puts its label in the legend
         ([row for row in rows if row["status"] == status], style)
         for status, style in (
             ("ok", {"c": "tab:blue", "label": "ok"}),
             ("unhealthy", {"c": "tab:red", "marker": "x", "label": "unhealthy"}),
             ("missed", {"c": "tab:orange", "marker": "v", "label": "missed"}),
         )
+        if any(row["status"] == status for row in rows)
     ]
     cols = 3
     lines = max(1, math.ceil(len(metrics) / cols))
@@ -230,7 +231,7 @@ def plot_against(key: str, metrics: list[str], rows: list[Row]) -> bytes:
         ax.set_xlabel(key, fontsize=8)
         ax.set_ylabel(metric, fontsize=8)
         ax.tick_params(labelsize=7)
-    if metrics and any(group for group, _ in groups[1:]):  # which mark is which, if needed
+    if metrics and any(style["label"] != "ok" for _, style in groups):  # what the marks mean
         axes[0].legend(fontsize=7)
     for ax in axes[len(metrics) :]:
         ax.set_visible(False)

@@ -118,9 +118,8 @@ class Random(_Strict):
 class SweepFile(_Strict):
     # the base scenario: a path beside this file, or in the repository's scenarios/
     scenario: Annotated[str, Field(min_length=1, max_length=4096)]
-    name: Annotated[str, Field(pattern=NAME_PATTERN, max_length=80)] | None = (
-        None  # default: file stem
-    )
+    # default: the file's stem
+    name: Annotated[str, Field(pattern=NAME_PATTERN, max_length=80)] | None = None
     grid: dict[DottedKey, Annotated[list[Value], Field(min_length=1, max_length=MAX_RUNS)]] = Field(
         default_factory=dict
     )
