@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from twin import atomic
-from twin.paths import ASSETS, SCENARIOS
+from twin.paths import DESIGNS, SCENARIOS
 
 TWIN = [sys.executable, "-m", "twin.cli"]
 HEADLINE = SCENARIOS / "vertical_square_15mT.toml"
@@ -121,7 +121,7 @@ def test_flexures_held_on_stops_where_they_yield_are_trouble(tmp_path: Path) -> 
     problems = {}
     for strength in ("345", "10"):  # MPa; σ_max on the stops is 48 MPa
         design = tmp_path / f"yield{strength}.toml"
-        text = (ASSETS / "designs" / "long.toml").read_text()
+        text = (DESIGNS / "long.toml").read_text()
         design.write_text(
             text.replace("yield_strength_MPa = 345", f"yield_strength_MPa = {strength}")
         )
